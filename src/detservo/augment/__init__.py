@@ -1,0 +1,1 @@
+"""detservo.augment (see DESIGN.md)."""

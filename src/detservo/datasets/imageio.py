@@ -1,0 +1,188 @@
+"""Safe image reading: header size check before decoding, strict decoding, RGB out.
+
+Every image in detservo is read through :func:`read_rgb`, which
+
+1. reads the pixel size from the file header (PNG, JPEG, BMP, WebP) and refuses an
+   image larger than ``max_pixels`` before anything is decoded (a 30000 x 30000
+   header is refused without allocating 2.7 GB);
+2. refuses truncated files (a JPEG without its end-of-image marker, a PNG without
+   its IEND chunk), which OpenCV would otherwise decode into a grey-filled image;
+3. decodes with OpenCV and converts to 3-channel 8-bit RGB: grayscale is repeated
+   over the channels, alpha is dropped, 16-bit samples are scaled by 255/65535.
+   What was converted is returned so reports can say it.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from detservo.errors import DetservoError
+
+MAX_PIXELS = 50_000_000
+"""Default limit on width * height (50 Mpx: above any camera a robot carries)."""
+
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".webp")
+
+
+@dataclass(frozen=True)
+class ImageInfo:
+    """What the file held before conversion to 8-bit RGB."""
+
+    width: int
+    height: int
+    format: str  # "jpeg" | "png" | "bmp" | "webp"
+    conversions: tuple[str, ...] = ()  # e.g. ("16-bit", "grayscale", "alpha")
+
+
+def header_size(data: bytes, path: str | Path = "<bytes>") -> tuple[str, int, int]:
+    """(format, width, height) read from the header bytes alone.
+
+    Raises DetservoError for an unknown format or a header that cannot be parsed.
+    """
+    if data[:8] == b"\x89PNG\r\n\x1a\n":
+        if len(data) < 24 or data[12:16] != b"IHDR":
+            raise DetservoError("corrupt PNG header", where=path)
+        width, height = struct.unpack(">II", data[16:24])
+        return "png", width, height
+    if data[:2] == b"\xff\xd8":
+        return ("jpeg", *_jpeg_size(data, path))
+    if data[:2] == b"BM" and len(data) >= 26:
+        width, height = struct.unpack("<ii", data[18:26])
+        return "bmp", abs(width), abs(height)
+    if data[:4] == b"RIFF" and data[8:12] == b"WEBP":
+        return ("webp", *_webp_size(data, path))
+    raise DetservoError("not an image (unknown format; expected JPEG, PNG, BMP or WebP)", where=path)
+
+
+def _jpeg_size(data: bytes, path: str | Path) -> tuple[int, int]:
+    i = 2
+    n = len(data)
+    while i + 4 <= n:
+        if data[i] != 0xFF:
+            raise DetservoError("corrupt JPEG header (bad marker)", where=path)
+        marker = data[i + 1]
+        if marker == 0xFF:  # fill byte
+            i += 1
+            continue
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:
+            i += 2
+            continue
+        seg_len = struct.unpack(">H", data[i + 2 : i + 4])[0]
+        # SOF0..SOF15 except DHT (C4), JPG (C8), DAC (CC)
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+            if i + 9 > n:
+                break
+            height, width = struct.unpack(">HH", data[i + 5 : i + 9])
+            return width, height
+        i += 2 + seg_len
+    raise DetservoError("corrupt JPEG header (no frame size found)", where=path)
+
+
+def _webp_size(data: bytes, path: str | Path) -> tuple[int, int]:
+    chunk = data[12:16]
+    if chunk == b"VP8 " and len(data) >= 30:
+        w, h = struct.unpack("<HH", data[26:30])
+        return w & 0x3FFF, h & 0x3FFF
+    if chunk == b"VP8L" and len(data) >= 25:
+        b = data[21:25]
+        w = 1 + (((b[1] & 0x3F) << 8) | b[0])
+        h = 1 + (((b[3] & 0x0F) << 10) | (b[2] << 2) | ((b[1] & 0xC0) >> 6))
+        return w, h
+    if chunk == b"VP8X" and len(data) >= 30:
+        w = 1 + int.from_bytes(data[24:27], "little")
+        h = 1 + int.from_bytes(data[27:30], "little")
+        return w, h
+    raise DetservoError("corrupt WebP header", where=path)
+
+
+def _check_complete(fmt: str, data: bytes, path: str | Path) -> None:
+    if fmt == "jpeg":
+        tail = data.rstrip(b"\x00\r\n\t ")
+        if not tail.endswith(b"\xff\xd9"):
+            raise DetservoError("truncated JPEG (no end-of-image marker)", where=path)
+    elif fmt == "png" and b"IEND" not in data[-32:]:
+        raise DetservoError("truncated PNG (no IEND chunk)", where=path)
+
+
+def decode_rgb(
+    data: bytes, path: str | Path = "<bytes>", max_pixels: int = MAX_PIXELS
+) -> tuple[np.ndarray, ImageInfo]:
+    """Decode encoded image bytes into an HxWx3 uint8 RGB array (see module doc)."""
+    fmt, width, height = header_size(data, path)
+    if width <= 0 or height <= 0:
+        raise DetservoError(f"image header declares an empty size {width} x {height}", where=path)
+    if width * height > max_pixels:
+        raise DetservoError(
+            f"image header declares {width} x {height} pixels, over the limit of "
+            f"{max_pixels:,} pixels (refused before decoding)",
+            where=path,
+        )
+    _check_complete(fmt, data, path)
+    raw = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if raw is None:
+        raise DetservoError(f"corrupt {fmt.upper()} (OpenCV cannot decode it)", where=path)
+    conversions: list[str] = []
+    if raw.dtype == np.uint16:
+        raw = (raw.astype(np.uint32) * 255 + 32767) // 65535
+        raw = raw.astype(np.uint8)
+        conversions.append("16-bit")
+    elif raw.dtype != np.uint8:
+        raise DetservoError(f"unsupported sample type {raw.dtype}", where=path)
+    if raw.ndim == 2:
+        rgb = np.repeat(raw[:, :, None], 3, axis=2)
+        conversions.append("grayscale")
+    elif raw.shape[2] == 4:
+        rgb = cv2.cvtColor(raw, cv2.COLOR_BGRA2RGB)
+        conversions.append("alpha")
+    elif raw.shape[2] == 3:
+        rgb = cv2.cvtColor(raw, cv2.COLOR_BGR2RGB)
+    elif raw.shape[2] == 1:
+        rgb = np.repeat(raw, 3, axis=2)
+        conversions.append("grayscale")
+    else:
+        raise DetservoError(f"unsupported channel count {raw.shape[2]}", where=path)
+    if rgb.shape[:2] != (height, width):
+        raise DetservoError(
+            f"decoded size {rgb.shape[1]} x {rgb.shape[0]} differs from header {width} x {height}",
+            where=path,
+        )
+    return np.ascontiguousarray(rgb), ImageInfo(width, height, fmt, tuple(conversions))
+
+
+def read_bytes(path: str | Path) -> bytes:
+    """The file's bytes; a missing or unreadable file becomes a one-line DetservoError."""
+    try:
+        return Path(path).read_bytes()
+    except FileNotFoundError:
+        raise DetservoError("image file not found", where=path) from None
+    except IsADirectoryError:
+        raise DetservoError("is a directory, not an image file", where=path) from None
+    except OSError as exc:
+        raise DetservoError(f"cannot read image: {exc.strerror}", where=path) from None
+
+
+def read_rgb(path: str | Path, max_pixels: int = MAX_PIXELS) -> np.ndarray:
+    """Read an image file as HxWx3 uint8 RGB, with all the checks of :func:`decode_rgb`."""
+    return decode_rgb(read_bytes(path), path, max_pixels)[0]
+
+
+def write_image(path: str | Path, rgb: np.ndarray, jpeg_quality: int = 92) -> None:
+    """Encode an RGB array to ``path`` (format from the suffix: .jpg/.jpeg or .png)."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    bgr = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)
+    if suffix in (".jpg", ".jpeg"):
+        ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)])
+    elif suffix == ".png":
+        ok, buf = cv2.imencode(".png", bgr, [cv2.IMWRITE_PNG_COMPRESSION, 3])
+    else:
+        raise DetservoError(f"cannot write images of type '{suffix}' (use .jpg or .png)", where=path)
+    if not ok:
+        raise DetservoError("image encoding failed", where=path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(buf.tobytes())

@@ -1,0 +1,1 @@
+"""detservo.evaluation (see DESIGN.md)."""

@@ -1,0 +1,1 @@
+"""detservo.export (see DESIGN.md)."""

@@ -1,0 +1,1 @@
+"""detservo.geometry (see DESIGN.md)."""

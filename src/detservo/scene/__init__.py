@@ -1,0 +1,1 @@
+"""detservo.scene (see DESIGN.md)."""

@@ -1,0 +1,1 @@
+"""detservo.servo (see DESIGN.md)."""

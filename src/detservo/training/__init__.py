@@ -1,0 +1,1 @@
+"""detservo.training (see DESIGN.md)."""
