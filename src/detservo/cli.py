@@ -33,6 +33,238 @@ def _root(debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks."
     _state["debug"] = debug
 
 
+MAX_LINES = 50
+
+
+def _print_report(report, title: str) -> None:
+    """Findings as one line each (errors in full up to MAX_LINES), then counts by kind."""
+    from rich.table import Table
+
+    from detservo.progress import console
+
+    errors = report.errors
+    for f in errors[:MAX_LINES]:
+        console.print(f.line(), markup=False, highlight=False)
+    if len(errors) > MAX_LINES:
+        console.print(f"... and {len(errors) - MAX_LINES} more errors (all of them in the --json report)")
+    table = Table(title=title)
+    table.add_column("severity")
+    table.add_column("kind")
+    table.add_column("count", justify="right")
+    table.add_column("example", overflow="fold")
+    for severity in ("error", "warning", "note"):
+        for kind, count in sorted(report.counts(severity).items()):
+            example = next(f for f in report.findings if f.severity == severity and f.kind == kind)
+            table.add_row(severity, kind, str(count), f"{example.where}: {example.message}")
+    if table.row_count:
+        console.print(table)
+
+
+def _write_json(path: Path | None, data) -> None:
+    import json
+
+    from detservo.atomic import atomic_file
+
+    if path is None:
+        return
+    with atomic_file(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=2), encoding="utf-8")
+
+
+@data_app.command("import")
+def data_import(
+    src: Annotated[list[Path], typer.Argument(help="obj.data / data.yaml (or its folder), or COCO .json file(s).")],
+    format: Annotated[str, typer.Option("--format", "-f", help="darknet | yolo | coco")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Canonical dataset folder to create.")],
+    images: Annotated[Optional[Path], typer.Option(help="COCO only: the image root (default: the JSON's folder).")] = None,
+    skip_bad: Annotated[bool, typer.Option("--skip-bad", help="Import the good records; report each skipped one.")] = False,
+    overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
+    name: Annotated[Optional[str], typer.Option(help="Dataset name (default: OUT's folder name).")] = None,
+    json_report: Annotated[Optional[Path], typer.Option("--json", help="Write the import report as JSON.")] = None,
+):
+    """Import a darknet, YOLO or COCO dataset into a canonical dataset, checking every record.
+
+    Example: detservo data import build/darknet/x64/data/obj.data --format darknet --out datasets/mine
+    """
+    from detservo.datasets.importer import import_dataset
+    from detservo.datasets.report import DatasetInvalid
+
+    try:
+        report = import_dataset(
+            src, format, out, image_root=images, skip_bad=skip_bad, overwrite=overwrite, name=name
+        )
+    except DatasetInvalid as exc:
+        _print_report(exc.report, "import findings")
+        _write_json(json_report, exc.report.to_json())
+        raise
+    _print_report(report, "import findings")
+    for f in report.skipped:
+        typer.echo(f"skipped: {f.where}: {f.message}", err=True)
+    _write_json(json_report, report.to_json())
+    st = report.stats
+    typer.echo(
+        f"imported {st['images_written']} images, {st['annotations']} boxes into {out}"
+        + (f" ({len(report.skipped)} records skipped)" if report.skipped else "")
+    )
+
+
+@data_app.command("export")
+def data_export(
+    dataset: Annotated[Path, typer.Argument(help="Canonical dataset folder.")],
+    format: Annotated[str, typer.Option("--format", "-f", help="darknet | yolo | coco")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder to create.")],
+    overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
+):
+    """Export a canonical dataset as darknet, YOLO or COCO.
+
+    Example: detservo data export datasets/mine --format yolo --out /tmp/mine-yolo
+    """
+    from detservo.datasets.exporter import export_dataset
+
+    export_dataset(dataset, format, out, overwrite=overwrite)
+    typer.echo(f"wrote {format} dataset to {out}")
+
+
+@data_app.command("validate")
+def data_validate(
+    dataset: Annotated[Path, typer.Argument(help="Canonical dataset folder.")],
+    json_report: Annotated[Optional[Path], typer.Option("--json", help="Write the report as JSON.")] = None,
+):
+    """Check a canonical dataset: images, sizes, boxes, ids, paths, duplicates, categories.
+
+    Exits 1 when there are errors. Example: detservo data validate datasets/mine --json report.json
+    """
+    from rich.table import Table
+
+    from detservo.datasets.validate import validate
+    from detservo.progress import console
+
+    report = validate(dataset)
+    _print_report(report, f"findings in {dataset}")
+    table = Table(title=f"dataset {dataset}")
+    for key in ("splits", "images", "annotations", "classes"):
+        table.add_column(key, justify="right")
+    table.add_column("errors", justify="right")
+    table.add_column("warnings", justify="right")
+    st = report.stats
+    table.add_row(*(str(st[k]) for k in ("splits", "images", "annotations", "classes")), str(len(report.errors)), str(len(report.warnings)))
+    console.print(table)
+    _write_json(json_report, report.to_json())
+    if not report.ok:
+        typer.echo(f"error: {dataset}: {len(report.errors)} error(s) found", err=True)
+        raise typer.Exit(1)
+    typer.echo(f"ok: {dataset} is valid ({st['images']} images, {st['annotations']} boxes)")
+
+
+@data_app.command("split")
+def data_split(
+    dataset: Annotated[Path, typer.Argument(help="Canonical dataset folder (re-split in place).")],
+    val: Annotated[float, typer.Option(help="Fraction of images for val.")] = 0.1,
+    test: Annotated[float, typer.Option(help="Fraction of images for test.")] = 0.1,
+    seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+):
+    """Pool all images and split them into train/val/test, stratified so every split has every class.
+
+    Example: detservo data split datasets/mine --val 0.1 --test 0.1 --seed 0
+    """
+    from detservo.datasets.split import split_dataset
+
+    ds = split_dataset(dataset, val=val, test=test, seed=seed)
+    typer.echo("split " + ", ".join(f"{k}: {len(v)} images" for k, v in ds.splits.items()))
+
+
+@data_app.command("stats")
+def data_stats(
+    dataset: Annotated[Path, typer.Argument(help="Canonical dataset folder.")],
+    plot: Annotated[Optional[Path], typer.Option(help="Write box size / aspect histograms as PNG.")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the stats as JSON.")] = False,
+):
+    """Per class and split: images, instances, box size (sqrt(w h), px) and aspect (w/h).
+
+    Example: detservo data stats datasets/mine --plot stats.png
+    """
+    import json
+
+    from rich.table import Table
+
+    from detservo.datasets.canonical import load
+    from detservo.datasets.stats import dataset_stats, plot_stats, strip_raw
+    from detservo.progress import console
+
+    stats = dataset_stats(load(dataset))
+    clean = strip_raw(stats)
+    if json_out:
+        typer.echo(json.dumps(clean, indent=2))
+    else:
+        table = Table(title=f"{dataset}")
+        for col in ("split", "class", "images", "instances", "size px min/med/max", "aspect min/med/max"):
+            table.add_column(col, justify="left" if col in ("split", "class") else "right")
+        for split_name, s in clean["splits"].items():
+            for k, (name, c) in enumerate(s["classes"].items()):
+                sz, asp = c["size_px"], c["aspect"]
+                table.add_row(
+                    f"{split_name} ({s['images']} img, {s['empty_images']} empty)" if k == 0 else "", name, str(c["images"]), str(c["instances"]),
+                    "-" if sz["min"] is None else f"{sz['min']:.0f} / {sz['median']:.0f} / {sz['max']:.0f}",
+                    "-" if asp["min"] is None else f"{asp['min']:.2f} / {asp['median']:.2f} / {asp['max']:.2f}",
+                )
+        console.print(table)
+    if plot is not None:
+        plot_stats(stats, plot)
+        typer.echo(f"wrote {plot}", err=json_out)
+
+
+@data_app.command("preview")
+def data_preview(
+    dataset: Annotated[Path, typer.Argument(help="Canonical dataset folder.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="PNG to write.")],
+    split: Annotated[Optional[str], typer.Option(help="Split to show (default: the first).")] = None,
+    n: Annotated[int, typer.Option(help="Number of images.")] = 16,
+    seed: Annotated[int, typer.Option(help="Which images (seeded choice).")] = 0,
+    augment: Annotated[Optional[Path], typer.Option(help="Augmentation recipe: show before / after.")] = None,
+):
+    """A grid of images with boxes and class names drawn (before/after with --augment).
+
+    Example: detservo data preview datasets/mine --split train --n 16 --out preview.png
+    """
+    from detservo.datasets.canonical import load
+    from detservo.datasets.preview import preview_images, write_preview
+
+    transform = None
+    if augment is not None:
+        from detservo.augment import build_pipeline
+
+        transform = build_pipeline(augment)
+    image = preview_images(load(dataset), split=split, n=n, seed=seed, transform=transform)
+    write_preview(out, image)
+    typer.echo(f"wrote {out}")
+
+
+@app.command("perf")
+def perf(
+    out: Annotated[Optional[Path], typer.Option(help="Also write the rows as JSON.")] = None,
+    group: Annotated[Optional[list[str]], typer.Option("--group", "-g", help="Only these groups (repeatable).")] = None,
+    quick: Annotated[bool, typer.Option(help="Smaller, faster runs (for a smoke test).")] = False,
+):
+    """Run the project's benchmarks and print one table (medians, thread counts named).
+
+    Example: detservo perf --group datasets --out perf.json
+    """
+    from rich.table import Table
+
+    from detservo import perf as perf_mod
+    from detservo.progress import console
+
+    rows = perf_mod.run(group, quick=quick)
+    info = perf_mod.machine_info()
+    table = Table(title=f"detservo perf on {info['cpu']} ({info['cores']} cores)")
+    for col in ("group", "benchmark", "value", "unit", "threads", "detail"):
+        table.add_column(col, justify="right" if col in ("value", "threads") else "left")
+    for r in rows:
+        table.add_row(r.group, r.name, f"{r.value:.4g}", r.unit, str(r.threads), r.detail)
+    console.print(table)
+    _write_json(out, perf_mod.rows_to_json(rows))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console entry point: run the app, turning DetservoError into one line + exit 1."""
     try:

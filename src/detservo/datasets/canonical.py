@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from detservo.atomic import atomic_dir
 from detservo.datasets.boxes import area, as_boxes, xywh_to_xyxy, xyxy_to_xywh
 from detservo.datasets.imageio import read_rgb
 from detservo.datasets.spec import DatasetSpec
@@ -173,8 +174,7 @@ def load(root: str | os.PathLike) -> Dataset:
     files = sorted(ann_dir.glob("*.json")) if ann_dir.is_dir() else []
     if not files:
         raise DetservoError("no annotation files in annotations/", where=root)
-    order = {n: i for i, n in enumerate(SPLIT_ORDER)}
-    files.sort(key=lambda p: (order.get(p.stem, len(order)), p.stem))
+    files.sort(key=lambda p: _split_key(p.stem))
     splits = {}
     for path in files:
         try:
@@ -222,30 +222,32 @@ class DatasetWriter:
         self.overwrite = overwrite
         if self.out.exists() and not overwrite:
             raise DetservoError("output exists (pass --overwrite to replace it)", where=self.out)
-        self.tmp = self.out.parent / f".{self.out.name}.tmp-{uuid.uuid4().hex[:8]}"
         self.splits: dict[str, dict[str, Any]] = {}
         self._next_image_id = 1
         self._next_ann_id = 1
         self._names: set[str] = set()
+        self._atomic = None
+        self.tmp: Path | None = None
 
     @property
     def images_dir(self) -> Path:
+        assert self.tmp is not None, "use DatasetWriter in a with block"
         return self.tmp / "images"
 
     def __enter__(self) -> DatasetWriter:
-        self.out.parent.mkdir(parents=True, exist_ok=True)
-        self.images_dir.mkdir(parents=True)
+        self._atomic = atomic_dir(self.out, self.overwrite)
+        self.tmp = self._atomic.__enter__()
+        self.images_dir.mkdir()
         return self
 
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is not None:
-            shutil.rmtree(self.tmp, ignore_errors=True)
-            return
-        try:
-            self._finish()
-        except BaseException:
-            shutil.rmtree(self.tmp, ignore_errors=True)
-            raise
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc_type is None:
+            try:
+                self._write_annotations()
+            except BaseException as error:
+                self._atomic.__exit__(type(error), error, error.__traceback__)
+                raise
+        return bool(self._atomic.__exit__(exc_type, exc, tb))
 
     def reserve_name(self, name: str) -> str:
         """A unique relative image path derived from ``name`` (adds _1, _2... on clashes)."""
@@ -308,24 +310,21 @@ class DatasetWriter:
             self._next_ann_id += 1
         return image_id
 
-    def _finish(self) -> None:
+    def _write_annotations(self) -> None:
         ann_dir = self.tmp / "annotations"
         ann_dir.mkdir()
         cats = categories(self.spec)
-        for name in sorted(self.splits, key=lambda n: (SPLIT_ORDER.index(n) if n in SPLIT_ORDER else 99, n)):
+        for name in sorted(self.splits, key=_split_key):
             coco = self.splits[name]
             _write_json(
                 ann_dir / f"{name}.json",
                 {"info": {"dataset": self.spec.name, "split": name}, **coco, "categories": cats},
             )
         self.spec.save(self.tmp / "dataset.yaml")
-        if self.out.exists():
-            old = self.out.parent / f".{self.out.name}.old-{uuid.uuid4().hex[:8]}"
-            self.out.rename(old)
-            self.tmp.rename(self.out)
-            shutil.rmtree(old)
-        else:
-            self.tmp.rename(self.out)
+
+
+def _split_key(name: str) -> tuple[int, str]:
+    return (SPLIT_ORDER.index(name) if name in SPLIT_ORDER else len(SPLIT_ORDER), name)
 
 
 def _write_json(path: Path, data: Any) -> None:

@@ -1,0 +1,1 @@
+"""File formats at the dataset boundary: darknet, YOLO, COCO (read and write)."""

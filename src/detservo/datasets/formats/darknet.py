@@ -1,0 +1,161 @@
+"""darknet (AlexeyAB) layout.
+
+``obj.data`` is ``key = value`` lines::
+
+    classes = 3
+    train = data/train.txt
+    valid = data/valid.txt
+    names = data/obj.names
+
+The list files hold one image path a line; each image has its labels in a ``.txt``
+of the same stem beside it (or under the ``images`` -> ``labels`` rule), lines
+``<class> <cx> <cy> <w> <h>`` normalised to the image size.
+
+Relative paths are resolved against the folder of ``obj.data`` and then its parent
+(darknet resolves them against its working folder, which in the AlexeyAB layout is
+the parent of ``data/``); the first existing file wins. Splits: ``train`` -> train,
+``valid`` -> val, ``test`` (if present) -> test.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from detservo.datasets.boxes import xywh_to_xyxy, xyxy_to_cxcywhn
+from detservo.datasets.canonical import Dataset
+from detservo.datasets.source import Source, SourceItem, parse_label_file, read_text
+from detservo.errors import DetservoError
+
+SPLIT_KEYS = {"train": "train", "valid": "val", "test": "test"}
+EXPORT_KEYS = {"train": "train", "val": "valid", "test": "test", "all": "train"}
+
+
+def read_obj_data(path: Path) -> dict[str, str]:
+    entries: dict[str, str] = {}
+    for lineno, line in enumerate(read_text(path, "obj.data").splitlines(), start=1):
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        if "=" not in line:
+            raise DetservoError(f"expected 'key = value', got '{line}'", where=f"{path}:{lineno}")
+        key, value = (s.strip() for s in line.split("=", 1))
+        entries[key] = value
+    return entries
+
+
+def _resolve(value: str, bases: list[Path]) -> Path:
+    p = Path(value)
+    if p.is_absolute():
+        return p
+    for base in bases:
+        if (base / p).exists():
+            return base / p
+    return bases[0] / p
+
+
+def label_path_for(image: Path) -> Path:
+    """The label file of an image: same stem, ``.txt``, beside it; else images/ -> labels/."""
+    beside = image.with_suffix(".txt")
+    if beside.exists():
+        return beside
+    parts = list(image.parts)
+    for i in range(len(parts) - 1, -1, -1):
+        if parts[i] in ("images", "JPEGImages"):
+            parts[i] = "labels"
+            alt = Path(*parts).with_suffix(".txt")
+            if alt.exists():
+                return alt
+            break
+    return beside
+
+
+def read(src: Path) -> Source:
+    """Parse an obj.data (or a folder holding one) into a :class:`Source`."""
+    obj = src / "obj.data" if src.is_dir() else src
+    entries = read_obj_data(obj)
+    bases = [obj.parent.resolve(), obj.parent.resolve().parent]
+    if "names" not in entries:
+        raise DetservoError("no 'names' entry", where=obj)
+    names_path = _resolve(entries["names"], bases)
+    if not names_path.is_file():
+        raise DetservoError(f"names file '{entries['names']}' not found (looked in {bases[0]} and {bases[1]})", where=obj)
+    names = [n.strip() for n in read_text(names_path, "names file").splitlines() if n.strip()]
+    if not names:
+        raise DetservoError("names file lists no classes", where=names_path)
+    if "classes" in entries:
+        try:
+            declared = int(entries["classes"])
+        except ValueError:
+            raise DetservoError(f"'classes = {entries['classes']}' is not an integer", where=obj) from None
+        if declared != len(names):
+            raise DetservoError(f"classes = {declared} but {names_path.name} lists {len(names)} names", where=obj)
+    source = Source("darknet", obj, names, [])
+    listed = [k for k in SPLIT_KEYS if k in entries]
+    if not listed:
+        raise DetservoError("no 'train' or 'valid' entry", where=obj)
+    for key in listed:
+        list_path = _resolve(entries[key], bases)
+        text = read_text(list_path, f"image list '{entries[key]}'")
+        for lineno, line in enumerate(text.splitlines(), start=1):
+            line = line.strip()
+            if not line or line.startswith("#"):
+                continue
+            image = _resolve(line, [*bases, list_path.parent.resolve()])
+            item = SourceItem(SPLIT_KEYS[key], image, _dataset_name(image, bases), f"{list_path}:{lineno}")
+            label_path = label_path_for(image)
+            if label_path.is_file():
+                parse_label_file(label_path, len(names), item)
+            elif image.exists():
+                source.report.warning(
+                    "missing-label-file", label_path, "no label file: imported as an image without objects"
+                )
+            source.items.append(item)
+    return source
+
+
+def _dataset_name(image: Path, bases: list[Path]) -> str:
+    for base in bases:
+        try:
+            return image.resolve().relative_to(base).as_posix()
+        except ValueError:
+            continue
+    return f"external/{image.name}"
+
+
+def write(dataset: Dataset, out: Path) -> None:
+    """Write ``dataset`` in the AlexeyAB layout into folder ``out`` (which must be new).
+
+    ``out/obj.data``, ``out/obj.names``, ``out/<train|valid|test>.txt`` with paths relative
+    to ``out``, images under ``out/obj/`` with the label file beside each.
+    """
+    (out / "obj.names").write_text("".join(f"{n}\n" for n in dataset.class_names), encoding="utf-8")
+    lines = [f"classes = {len(dataset.class_names)}"]
+    for split_name, split in dataset.splits.items():
+        key = EXPORT_KEYS.get(split_name, split_name)
+        listing = []
+        for i, record in enumerate(split.images):
+            rel = f"obj/{record['file_name']}"
+            dst = out / rel
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            dst.write_bytes(split.image_path(i).read_bytes())
+            dst.with_suffix(".txt").write_text(label_lines(split, i), encoding="utf-8")
+            listing.append(rel)
+        with open(out / f"{key}.txt", "a", encoding="utf-8") as f:
+            f.write("".join(f"{p}\n" for p in listing))
+        if f"{key} = {key}.txt" not in lines:
+            lines.append(f"{key} = {key}.txt")
+    lines += ["names = obj.names", "backup = backup/"]
+    (out / "obj.data").write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def label_lines(split, index: int) -> str:
+    """darknet/YOLO label text for one image (crowd regions are left out)."""
+    record = split.images[index]
+    anns = [a for a in split.annotations_of(record["id"]) if not a.get("iscrowd", 0)]
+    if not anns:
+        return ""
+    norm = xyxy_to_cxcywhn(xywh_to_xyxy([a["bbox"] for a in anns]), record["width"], record["height"])
+    return "".join(
+        f"{a['category_id']} {v[0]:.10g} {v[1]:.10g} {v[2]:.10g} {v[3]:.10g}\n"
+        for a, v in zip(anns, norm, strict=True)
+    )
