@@ -1,0 +1,222 @@
+"""Object position from one bounding box and the object's known size.
+
+Frames and assumptions
+----------------------
+Camera optical frame (OpenCV): x right, y down, z forward. The camera is level (its y
+axis points straight down, the optical axis is horizontal) and the box comes from an
+undistorted image with intrinsics ``K``. The object stands upright on a horizontal
+support, so its vertical axis is the camera's -y axis. Box ``(u1, v1, u2, v2)`` in
+pixels; normalised ray coordinates
+
+    dx_l = (u1 - cx) / fx,   dx_r = (u2 - cx) / fx,
+    dy_t = (v1 - cy) / fy,   dy_b = (v2 - cy) / fy.
+
+Because the object's axis is parallel to the camera's y axis, the ratio x/z of a
+surface point does not depend on its height: the left and right box edges are the
+two vertical planes through the camera centre that touch the object, and in the
+x-z plane (seen from above) they are the rays x = dx_l z and x = dx_r z.
+
+The returned point is the centre of the object's bottom face (workpiece) or the
+middle of the lower edge of the face (conveyor, slide), in the camera frame, metres.
+
+Angle alpha
+-----------
+``alpha`` is the angle, positive towards the camera's +x (to the right), from the
+optical axis to the direction *into* the object's face, seen from above. The
+segment of known width ``w`` across the silhouette then runs along
+``e = (cos alpha, -sin alpha)`` in (x, z): perpendicular to the viewing direction
+``(sin alpha, cos alpha)``. For a yaw-symmetric workpiece the silhouette width is
+perpendicular to the viewing ray, so alpha is the bearing ``atan(mean(dx))``; for the
+conveyor and the slide it is the relative yaw between camera and machine face
+(``camera_yaw - face_normal_yaw`` with yaws counter-clockwise in the world, see
+:func:`face_alpha`).
+
+Method "paper" (Section 3.1 of the paper, in detservo's frames)
+----------------------------------------------------------------
+Place the right end of the segment on the right ray, ``p_r = (dx_r z_r, z_r)``, and the
+left end ``p_l = p_r - w e = (dx_r z_r - w cos alpha, z_r + w sin alpha)`` on the left
+ray, ``x_l = dx_l z_l``. Solving for the right end's depth:
+
+    z_r = w (cos alpha + dx_l sin alpha) / (dx_r - dx_l)
+
+and the segment centre ``p_m = p_l + (w/2) e``:
+
+    z_m = z_r + (w/2) sin alpha,    x_m = dx_l (z_r + w sin alpha) + (w/2) cos alpha,
+    y_m = dy_b z_m                  (the lower box edge, taken at the centre's depth).
+
+(The paper prints ``- sin alpha`` with ``dx_2``; that is the same formula for alpha
+measured in the other direction. The tests check this sign against ground truth.)
+For a flat face of known yaw x and z are exact; for a cylinder the segment is only an
+approximation of the silhouette (the tangent points lie nearer the camera than the
+diameter perpendicular to the ray), and y uses the centre's depth for the lower edge,
+which actually touches the front of the bottom circle.
+
+Method "exact" (detservo's own, from the same inputs)
+-----------------------------------------------------
+Workpiece (``shape="cylinder"``, radius ``r = w/2``): seen from above the object is a
+circle and the two edge rays are its tangents from the camera centre. With
+``theta_l = atan(dx_l)``, ``theta_r = atan(dx_r)``, the centre lies on the bisector at the
+distance ``D`` where the tangents are ``r`` away from it:
+
+    theta_m = (theta_l + theta_r) / 2,   D = r / sin((theta_r - theta_l) / 2),
+    x = D sin theta_m,   z = D cos theta_m.
+
+Vertically, the lowest image point of the solid is on the bottom circle where y/z is
+largest: at the nearest depth ``z - r`` when the bottom is below the camera (dy_b > 0),
+at the farthest ``z + r`` when above. The highest is on the top circle (``y_t = y_b - h``),
+at ``z - r`` when the top is above the camera (dy_t < 0), else at ``z + r``:
+
+    y_b = dy_b (z -/+ r),          y_b' = dy_t (z -/+ r) + h,
+
+each exact; the result averages the two (halving the noise variance), or takes the
+bottom edge alone with ``use_top_edge=False`` (when the top may be cut off).
+
+Face (``shape="face"``: a vertical rectangle ``w`` wide, ``h`` high, known yaw alpha): x and
+z as in "paper" (exact for a segment); the lower edge touches the nearer end of the
+bottom edge when below the camera (the farther when above), and likewise the top edge:
+``y_b = dy_b z_near|far``, ``y_b' = dy_t z_near|far + h``, averaged as above.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+
+from detservo.errors import DetservoError
+
+Method = Literal["paper", "exact"]
+Shape = Literal["cylinder", "face"]
+
+
+def triangulate(
+    box_xyxy,
+    K,
+    width: float,
+    height: float | None,
+    method: Method = "paper",
+    alpha: float | None = None,
+    *,
+    shape: Shape | None = None,
+    use_top_edge: bool = True,
+) -> np.ndarray:
+    """Bottom-centre ``(x, y, z)`` of an object in the camera optical frame, metres.
+
+    ``box_xyxy``: the box in pixels; ``K``: 3x3 intrinsics; ``width``: the known width
+    across the silhouette (m); ``height``: the object's height above its support (m;
+    needed by "exact" when ``use_top_edge``); ``alpha``: see the module docstring,
+    default the ray bearing; ``shape``: "cylinder" (default when ``alpha`` is None) or
+    "face" (default when ``alpha`` is given). Raises :class:`DetservoError` for a box
+    that is not finite or has no width, bad intrinsics or sizes, or a solution that
+    is not in front of the camera.
+    """
+    u1, v1, u2, v2 = _check_box(box_xyxy)
+    fx, fy, cx, cy = _check_K(K)
+    if not (isinstance(width, (int, float)) and math.isfinite(width) and width > 0):
+        raise DetservoError(f"object width must be a positive number of metres, got {width!r}")
+    if method not in ("paper", "exact"):
+        raise DetservoError(f"unknown triangulation method {method!r} (choose 'paper' or 'exact')")
+    if shape is None:
+        shape = "cylinder" if alpha is None else "face"
+    if shape not in ("cylinder", "face"):
+        raise DetservoError(f"unknown object shape {shape!r} (choose 'cylinder' or 'face')")
+    if alpha is not None and not math.isfinite(alpha):
+        raise DetservoError(f"alpha must be finite, got {alpha!r}")
+    need_height = method == "exact" and use_top_edge
+    if need_height and not (
+        isinstance(height, (int, float)) and math.isfinite(height) and height > 0
+    ):
+        raise DetservoError(f"object height must be a positive number of metres, got {height!r}")
+
+    dx_l, dx_r = (u1 - cx) / fx, (u2 - cx) / fx
+    dy_t, dy_b = (v1 - cy) / fy, (v2 - cy) / fy
+    if alpha is None:
+        alpha = math.atan(0.5 * (dx_l + dx_r))
+
+    if method == "paper":
+        p = _paper(dx_l, dx_r, dy_b, width, alpha)
+    elif shape == "cylinder":
+        p = _exact_cylinder(dx_l, dx_r, dy_t, dy_b, width, height, use_top_edge)
+    else:
+        p = _exact_face(dx_l, dx_r, dy_t, dy_b, width, height, alpha, use_top_edge)
+    if not (np.all(np.isfinite(p)) and p[2] > 0):
+        raise DetservoError(f"box {[u1, v1, u2, v2]} gives no position in front of the camera")
+    return p
+
+
+def face_alpha(camera_yaw: float, face_normal_yaw: float) -> float:
+    """alpha for a face: ``wrap(camera_yaw - face_normal_yaw)``, radians.
+
+    Both yaws counter-clockwise in one planar frame (world or odometry); the camera
+    looks along ``camera_yaw``; ``face_normal_yaw`` is the direction *into* the face
+    (from the robot towards the machine). A face turned so that its normal points to
+    the camera's left (counter-clockwise) gives a negative alpha.
+    """
+    a = camera_yaw - face_normal_yaw
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _segment(dx_l: float, dx_r: float, width: float, alpha: float):
+    """Depths of the right and left ends and the centre (x, z) of a width-w segment."""
+    c, s = math.cos(alpha), math.sin(alpha)
+    z_r = width * (c + dx_l * s) / (dx_r - dx_l)
+    z_l = z_r + width * s
+    x_m = dx_l * z_l + 0.5 * width * c
+    z_m = z_r + 0.5 * width * s
+    return z_r, z_l, x_m, z_m
+
+
+def _paper(dx_l, dx_r, dy_b, width, alpha) -> np.ndarray:
+    _, _, x_m, z_m = _segment(dx_l, dx_r, width, alpha)
+    return np.array([x_m, dy_b * z_m, z_m])
+
+
+def _exact_cylinder(dx_l, dx_r, dy_t, dy_b, width, height, use_top) -> np.ndarray:
+    r = 0.5 * width
+    th_l, th_r = math.atan(dx_l), math.atan(dx_r)
+    th_m, half = 0.5 * (th_l + th_r), 0.5 * (th_r - th_l)
+    D = r / math.sin(half)
+    x, z = D * math.sin(th_m), D * math.cos(th_m)
+    y_b = dy_b * (z - r if dy_b > 0 else z + r)
+    if use_top:
+        y_b_top = dy_t * (z - r if dy_t < 0 else z + r) + height
+        y_b = 0.5 * (y_b + y_b_top)
+    return np.array([x, y_b, z])
+
+
+def _exact_face(dx_l, dx_r, dy_t, dy_b, width, height, alpha, use_top) -> np.ndarray:
+    z_r, z_l, x_m, z_m = _segment(dx_l, dx_r, width, alpha)
+    z_near, z_far = min(z_r, z_l), max(z_r, z_l)
+    y_b = dy_b * (z_near if dy_b > 0 else z_far)
+    if use_top:
+        y_b_top = dy_t * (z_near if dy_t < 0 else z_far) + height
+        y_b = 0.5 * (y_b + y_b_top)
+    return np.array([x_m, y_b, z_m])
+
+
+def _check_box(box) -> tuple[float, float, float, float]:
+    try:
+        b = np.asarray(box, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise DetservoError(f"box must be 4 numbers (x1, y1, x2, y2), got {box!r}") from None
+    if b.shape != (4,):
+        raise DetservoError(f"box must be 4 numbers (x1, y1, x2, y2), got {b.size}")
+    if not np.all(np.isfinite(b)):
+        raise DetservoError(f"box {b.tolist()} is not finite")
+    if not (b[2] > b[0] and b[3] > b[1]):
+        raise DetservoError(f"box {b.tolist()} has no area (needs x2 > x1 and y2 > y1)")
+    return float(b[0]), float(b[1]), float(b[2]), float(b[3])
+
+
+def _check_K(K) -> tuple[float, float, float, float]:
+    try:
+        M = np.asarray(K, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise DetservoError("camera matrix K must be 3x3 numbers") from None
+    if M.shape != (3, 3) or not np.all(np.isfinite(M)):
+        raise DetservoError(f"camera matrix K must be a finite 3x3 matrix, got shape {M.shape}")
+    fx, fy, cx, cy = M[0, 0], M[1, 1], M[0, 2], M[1, 2]
+    if not (fx > 0 and fy > 0):
+        raise DetservoError(f"camera matrix K needs fx, fy > 0, got {fx}, {fy}")
+    return float(fx), float(fy), float(cx), float(cy)

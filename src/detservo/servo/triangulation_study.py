@@ -1,0 +1,236 @@
+"""Triangulation error against analytic ground truth (the error table of docs/SERVO.md).
+
+Ground truth: an object is placed at a known pose in front of a level camera and its
+exact image box is computed analytically: for the workpiece (an upright cylinder) the
+two silhouette generators (the tangent lines from the camera centre, seen from above)
+and the nearest/farthest points of the top and bottom circles, plus the circles
+sampled densely; for the conveyor and slide (a vertical rectangle of known yaw) its
+four corners. The points are projected with ``cv2.projectPoints`` (no distortion). The
+box is then triangulated with each method and compared with the true bottom centre.
+
+Run: ``python -m detservo.servo.triangulation_study [--json] [--draws N] [--seed S]``.
+The rendered version of this table comes when the renderer lands.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from detservo.errors import DetservoError
+from detservo.geometry.triangulate import triangulate
+
+#: Paper-era camera (reference doc section 4): 640 x 480, no distortion.
+K_PAPER = np.array([[618.43, 0.0, 312.16], [0.0, 618.43, 235.06], [0.0, 0.0, 1.0]])
+IMAGE_SIZE = (640, 480)
+
+
+@dataclass(frozen=True)
+class StudyObject:
+    name: str
+    shape: str  # "cylinder" | "face"
+    width: float
+    height: float
+
+
+#: Sizes: workpiece from the reference doc; the faces' heights are detservo's choice
+#: (the box height of the belt end and of the slide front; only "exact" uses them).
+OBJECTS = (
+    StudyObject("workpiece", "cylinder", 0.040, 0.025),
+    StudyObject("conveyor", "face", 0.030, 0.020),
+    StudyObject("slide", "face", 0.0585, 0.020),
+)
+
+
+def _project(points_camera: np.ndarray, K: np.ndarray) -> np.ndarray:
+    pts = np.ascontiguousarray(points_camera, dtype=np.float64).reshape(-1, 1, 3)
+    uv, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), np.asarray(K, float), None)
+    return uv.reshape(-1, 2)
+
+
+def cylinder_points(bottom_centre: np.ndarray, diameter: float, height: float, n: int = 720):
+    """Silhouette-defining points of an upright cylinder in a level camera's frame.
+
+    ``bottom_centre`` (x, y, z) in the camera optical frame (y down): the axis runs from
+    it to ``bottom_centre - (0, height, 0)``. Seen from above the cross-section is the
+    circle of radius r about (x, z); its tangents from the camera centre touch it at
+    bearing ``atan2(x, z) +/- asin(r / D)``, ``D = hypot(x, z)``, at range ``sqrt(D^2 - r^2)``.
+    """
+    X, Y, Z = (float(v) for v in bottom_centre)
+    r = 0.5 * diameter
+    D = math.hypot(X, Z)
+    if r >= D:
+        raise DetservoError("camera inside the cylinder")
+    beta = math.asin(r / D)
+    theta = math.atan2(X, Z)
+    rng = math.sqrt(D * D - r * r)
+    tangent_xz = [
+        (rng * math.sin(theta + s * beta), rng * math.cos(theta + s * beta)) for s in (-1, 1)
+    ]
+    phi = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    ring = np.stack([X + r * np.cos(phi), np.zeros(n), Z + r * np.sin(phi)], axis=1)
+    pts = []
+    for y in (Y, Y - height):
+        pts.extend([(tx, y, tz) for tx, tz in tangent_xz])
+        pts.extend([(X, y, Z - r), (X, y, Z + r)])
+        pts.append(ring + np.array([0.0, y, 0.0]))
+    return np.vstack([np.atleast_2d(np.asarray(p, dtype=np.float64)) for p in pts])
+
+
+def face_points(bottom_centre: np.ndarray, width: float, height: float, alpha: float):
+    """The four corners of a vertical w x h rectangle, bottom edge centred at
+    ``bottom_centre``, running along ``(cos alpha, 0, -sin alpha)`` in the camera frame."""
+    c = np.asarray(bottom_centre, dtype=np.float64)
+    e = np.array([math.cos(alpha), 0.0, -math.sin(alpha)])
+    up = np.array([0.0, -height, 0.0])
+    return np.array(
+        [
+            c - 0.5 * width * e,
+            c + 0.5 * width * e,
+            c - 0.5 * width * e + up,
+            c + 0.5 * width * e + up,
+        ]
+    )
+
+
+def box_of(points_camera: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """The tight xyxy pixel box of the projected points."""
+    uv = _project(points_camera, K)
+    return np.array([uv[:, 0].min(), uv[:, 1].min(), uv[:, 0].max(), uv[:, 1].max()])
+
+
+def ground_truth_box(obj: StudyObject, bottom_centre, alpha: float, K=K_PAPER) -> np.ndarray:
+    if obj.shape == "cylinder":
+        return box_of(cylinder_points(bottom_centre, obj.width, obj.height), K)
+    return box_of(face_points(bottom_centre, obj.width, obj.height, alpha), K)
+
+
+#: Distance bands (m) of the per-distance medians.
+BANDS = ((0.15, 0.3), (0.45, 0.6), (0.8, 1.2))
+
+
+def run_study(draws: int = 20, seed: int = 0, noises=(0.0, 2.0)) -> list[dict]:
+    """Errors over the grid: distance 0.15-1.2 m (horizontal, camera to the object's
+    axis / face centre), bearing up to 30 deg, face yaw up to 30 deg, camera 0.0355 m
+    (the robot's camera over the belt) or 0.10 m above the support; Gaussian box noise
+    of sigma 0 and 2 px on every coordinate. Poses whose box leaves the 640 x 480 image
+    are skipped (counted). Returns one row per (object, method, noise)."""
+    rng = np.random.default_rng(seed)
+    distances = (0.15, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0, 1.2)
+    bearings = np.radians([-30, -20, -10, 0, 10, 20, 30])
+    yaws = np.radians([-30, -15, 0, 15, 30])
+    drops = (0.0355, 0.10)
+    W, H = IMAGE_SIZE
+    rows = []
+    for obj in OBJECTS:
+        cases = []
+        skipped = 0
+        for d in distances:
+            for b in bearings:
+                for drop in drops:
+                    for yaw in yaws if obj.shape == "face" else (None,):
+                        truth = np.array([d * math.sin(b), drop, d * math.cos(b)])
+                        alpha = float(b if yaw is None else yaw)
+                        box = ground_truth_box(obj, truth, alpha)
+                        if box[0] < 0 or box[1] < 0 or box[2] > W - 1 or box[3] > H - 1:
+                            skipped += 1
+                            continue
+                        cases.append((truth, box, None if yaw is None else float(yaw), d))
+        variants = [("paper", None), ("exact", None)]
+        if obj.shape == "cylinder":
+            variants.append(("paper, alpha=0", 0.0))
+        for noise in noises:
+            noise_draws = [
+                rng.normal(0.0, noise, size=(len(cases), 4))
+                for _ in range(draws if noise > 0 else 1)
+            ]
+            for label, alpha_override in variants:
+                method = "paper" if label.startswith("paper") else "exact"
+                errs = []
+                for nd in noise_draws:
+                    for (truth, box, yaw, _d), n in zip(cases, nd, strict=True):
+                        alpha = alpha_override if alpha_override is not None else yaw
+                        try:
+                            p = triangulate(
+                                box + n,
+                                K_PAPER,
+                                obj.width,
+                                obj.height,
+                                method=method,
+                                alpha=alpha,
+                                shape=obj.shape,
+                            )
+                        except DetservoError:
+                            errs.append(np.full(3, np.nan))
+                            continue
+                        errs.append(p - truth)
+                e = np.asarray(errs)
+                dist = np.tile([c[3] for c in cases], len(noise_draws))
+                ok = np.all(np.isfinite(e), axis=1)
+                e, dist = e[ok], dist[ok]
+                norm = np.linalg.norm(e, axis=1)
+                bands = {
+                    f"{lo:g}-{hi:g} m": 1e3 * float(np.median(norm[(dist >= lo) & (dist <= hi)]))
+                    for lo, hi in BANDS
+                }
+                rows.append(
+                    {
+                        "object": obj.name,
+                        "method": label,
+                        "noise_px": noise,
+                        "poses": len(cases),
+                        "skipped_out_of_image": skipped,
+                        "failed": int((~ok).sum()),
+                        "median_mm": 1e3 * float(np.median(norm)),
+                        "p95_mm": 1e3 * float(np.percentile(norm, 95)),
+                        "max_mm": 1e3 * float(norm.max()),
+                        "median_abs_x_mm": 1e3 * float(np.median(np.abs(e[:, 0]))),
+                        "median_abs_y_mm": 1e3 * float(np.median(np.abs(e[:, 1]))),
+                        "median_abs_z_mm": 1e3 * float(np.median(np.abs(e[:, 2]))),
+                        "median_mm_by_distance": bands,
+                    }
+                )
+    return rows
+
+
+def markdown_table(rows: list[dict]) -> str:
+    bands = [f"{lo:g}-{hi:g} m" for lo, hi in BANDS]
+    head = (
+        "| object | method | noise px | poses | median mm | p95 mm | max mm "
+        "| med abs x / y / z mm | "
+        + " | ".join(f"median {b}" for b in bands)
+        + " |\n"
+        + "|---" * (8 + len(bands))
+        + "|"
+    )
+    lines = [head]
+    for r in rows:
+        lines.append(
+            f"| {r['object']} | {r['method']} | {r['noise_px']:g} | {r['poses']} "
+            f"| {r['median_mm']:.2f} | {r['p95_mm']:.2f} | {r['max_mm']:.2f} "
+            f"| {r['median_abs_x_mm']:.2f} / {r['median_abs_y_mm']:.2f} / "
+            f"{r['median_abs_z_mm']:.2f} | "
+            + " | ".join(f"{r['median_mm_by_distance'][b]:.1f}" for b in bands)
+            + " |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--draws", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    rows = run_study(draws=args.draws, seed=args.seed)
+    print(json.dumps({"rows": rows}, indent=2) if args.json else markdown_table(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
