@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -22,7 +22,9 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-data_app = typer.Typer(help="Datasets: import, export, validate, split, stats, preview, synth.", no_args_is_help=True)
+data_app = typer.Typer(
+    help="Datasets: import, export, validate, split, stats, preview, synth.", no_args_is_help=True
+)
 app.add_typer(data_app, name="data")
 
 _state = {"debug": False}
@@ -44,15 +46,18 @@ def _print_report(report, title: str) -> None:
 
     errors = report.errors
     for f in errors[:MAX_LINES]:
-        console.print(f.line(), markup=False, highlight=False)
+        typer.echo(f.line(), err=True)
     if len(errors) > MAX_LINES:
-        console.print(f"... and {len(errors) - MAX_LINES} more errors (all of them in the --json report)")
+        typer.echo(
+            f"... and {len(errors) - MAX_LINES} more errors (all of them in the --json report)",
+            err=True,
+        )
     table = Table(title=title)
     table.add_column("severity")
     table.add_column("kind")
     table.add_column("count", justify="right")
     table.add_column("example", overflow="fold")
-    for severity in ("error", "warning", "note"):
+    for severity in ("warning", "note"):  # errors were printed line by line above
         for kind, count in sorted(report.counts(severity).items()):
             example = next(f for f in report.findings if f.severity == severity and f.kind == kind)
             table.add_row(severity, kind, str(count), f"{example.where}: {example.message}")
@@ -73,14 +78,25 @@ def _write_json(path: Path | None, data) -> None:
 
 @data_app.command("import")
 def data_import(
-    src: Annotated[list[Path], typer.Argument(help="obj.data / data.yaml (or its folder), or COCO .json file(s).")],
+    src: Annotated[
+        list[Path],
+        typer.Argument(help="obj.data / data.yaml (or its folder), or COCO .json file(s)."),
+    ],
     format: Annotated[str, typer.Option("--format", "-f", help="darknet | yolo | coco")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Canonical dataset folder to create.")],
-    images: Annotated[Optional[Path], typer.Option(help="COCO only: the image root (default: the JSON's folder).")] = None,
-    skip_bad: Annotated[bool, typer.Option("--skip-bad", help="Import the good records; report each skipped one.")] = False,
+    images: Annotated[
+        Path | None, typer.Option(help="COCO only: the image root (default: the JSON's folder).")
+    ] = None,
+    skip_bad: Annotated[
+        bool, typer.Option("--skip-bad", help="Import the good records; report each skipped one.")
+    ] = False,
     overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
-    name: Annotated[Optional[str], typer.Option(help="Dataset name (default: OUT's folder name).")] = None,
-    json_report: Annotated[Optional[Path], typer.Option("--json", help="Write the import report as JSON.")] = None,
+    name: Annotated[
+        str | None, typer.Option(help="Dataset name (default: OUT's folder name).")
+    ] = None,
+    json_report: Annotated[
+        Path | None, typer.Option("--json", help="Write the import report as JSON.")
+    ] = None,
 ):
     """Import a darknet, YOLO or COCO dataset into a canonical dataset, checking every record.
 
@@ -128,7 +144,9 @@ def data_export(
 @data_app.command("validate")
 def data_validate(
     dataset: Annotated[Path, typer.Argument(help="Canonical dataset folder.")],
-    json_report: Annotated[Optional[Path], typer.Option("--json", help="Write the report as JSON.")] = None,
+    json_report: Annotated[
+        Path | None, typer.Option("--json", help="Write the report as JSON.")
+    ] = None,
 ):
     """Check a canonical dataset: images, sizes, boxes, ids, paths, duplicates, categories.
 
@@ -147,7 +165,11 @@ def data_validate(
     table.add_column("errors", justify="right")
     table.add_column("warnings", justify="right")
     st = report.stats
-    table.add_row(*(str(st[k]) for k in ("splits", "images", "annotations", "classes")), str(len(report.errors)), str(len(report.warnings)))
+    table.add_row(
+        *(str(st[k]) for k in ("splits", "images", "annotations", "classes")),
+        str(len(report.errors)),
+        str(len(report.warnings)),
+    )
     console.print(table)
     _write_json(json_report, report.to_json())
     if not report.ok:
@@ -176,7 +198,9 @@ def data_split(
 @data_app.command("stats")
 def data_stats(
     dataset: Annotated[Path, typer.Argument(help="Canonical dataset folder.")],
-    plot: Annotated[Optional[Path], typer.Option(help="Write box size / aspect histograms as PNG.")] = None,
+    plot: Annotated[
+        Path | None, typer.Option(help="Write box size / aspect histograms as PNG.")
+    ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the stats as JSON.")] = False,
 ):
     """Per class and split: images, instances, box size (sqrt(w h), px) and aspect (w/h).
@@ -197,15 +221,31 @@ def data_stats(
         typer.echo(json.dumps(clean, indent=2))
     else:
         table = Table(title=f"{dataset}")
-        for col in ("split", "class", "images", "instances", "size px min/med/max", "aspect min/med/max"):
+        for col in (
+            "split",
+            "class",
+            "images",
+            "instances",
+            "size px min/med/max",
+            "aspect min/med/max",
+        ):
             table.add_column(col, justify="left" if col in ("split", "class") else "right")
         for split_name, s in clean["splits"].items():
             for k, (name, c) in enumerate(s["classes"].items()):
                 sz, asp = c["size_px"], c["aspect"]
                 table.add_row(
-                    f"{split_name} ({s['images']} img, {s['empty_images']} empty)" if k == 0 else "", name, str(c["images"]), str(c["instances"]),
-                    "-" if sz["min"] is None else f"{sz['min']:.0f} / {sz['median']:.0f} / {sz['max']:.0f}",
-                    "-" if asp["min"] is None else f"{asp['min']:.2f} / {asp['median']:.2f} / {asp['max']:.2f}",
+                    f"{split_name} ({s['images']} img, {s['empty_images']} empty)"
+                    if k == 0
+                    else "",
+                    name,
+                    str(c["images"]),
+                    str(c["instances"]),
+                    "-"
+                    if sz["min"] is None
+                    else f"{sz['min']:.0f} / {sz['median']:.0f} / {sz['max']:.0f}",
+                    "-"
+                    if asp["min"] is None
+                    else f"{asp['min']:.2f} / {asp['median']:.2f} / {asp['max']:.2f}",
                 )
         console.print(table)
     if plot is not None:
@@ -217,10 +257,12 @@ def data_stats(
 def data_preview(
     dataset: Annotated[Path, typer.Argument(help="Canonical dataset folder.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="PNG to write.")],
-    split: Annotated[Optional[str], typer.Option(help="Split to show (default: the first).")] = None,
+    split: Annotated[str | None, typer.Option(help="Split to show (default: the first).")] = None,
     n: Annotated[int, typer.Option(help="Number of images.")] = 16,
     seed: Annotated[int, typer.Option(help="Which images (seeded choice).")] = 0,
-    augment: Annotated[Optional[Path], typer.Option(help="Augmentation recipe: show before / after.")] = None,
+    augment: Annotated[
+        Path | None, typer.Option(help="Augmentation recipe: show before / after.")
+    ] = None,
 ):
     """A grid of images with boxes and class names drawn (before/after with --augment).
 
@@ -241,8 +283,10 @@ def data_preview(
 
 @app.command("perf")
 def perf(
-    out: Annotated[Optional[Path], typer.Option(help="Also write the rows as JSON.")] = None,
-    group: Annotated[Optional[list[str]], typer.Option("--group", "-g", help="Only these groups (repeatable).")] = None,
+    out: Annotated[Path | None, typer.Option(help="Also write the rows as JSON.")] = None,
+    group: Annotated[
+        list[str] | None, typer.Option("--group", "-g", help="Only these groups (repeatable).")
+    ] = None,
     quick: Annotated[bool, typer.Option(help="Smaller, faster runs (for a smoke test).")] = False,
 ):
     """Run the project's benchmarks and print one table (medians, thread counts named).
@@ -268,7 +312,7 @@ def perf(
 def main(argv: list[str] | None = None) -> int:
     """Console entry point: run the app, turning DetservoError into one line + exit 1."""
     try:
-        app(args=argv, standalone_mode=False)
+        code = app(args=argv, standalone_mode=False)
     except DetservoError as exc:
         if _state["debug"]:
             raise
@@ -289,7 +333,7 @@ def main(argv: list[str] | None = None) -> int:
             exc.show()
             return exc.exit_code
         raise
-    return 0
+    return code if isinstance(code, int) else 0
 
 
 if __name__ == "__main__":

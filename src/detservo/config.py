@@ -57,7 +57,9 @@ def load_config(cls: type[C], source: str | Path | Mapping[str, Any]) -> C:
 def from_dict(cls: type[C], data: Any, where: str = "<dict>", key: str = "") -> C:
     """Convert ``data`` into dataclass ``cls``, checking every key and type."""
     if not isinstance(data, Mapping):
-        raise ConfigError(f"{_label(key)}expected a mapping, got {type(data).__name__}", where=where)
+        raise ConfigError(
+            f"{_label(key)}expected a mapping, got {type(data).__name__}", where=where
+        )
     hints = get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
     unknown = [k for k in data if k not in fields]
@@ -107,7 +109,12 @@ def _convert(tp: Any, value: Any, where: str, key: str) -> Any:
                 return _convert(option, value, where, key)
             except ConfigError as exc:
                 errors.append(exc.problem)
-        raise ConfigError(errors[0] if len(errors) == 1 else f"{_label(key)}{value!r} fits none of {_typename(tp)}", where=where)
+        raise ConfigError(
+            errors[0]
+            if len(errors) == 1
+            else f"{_label(key)}{value!r} fits none of {_typename(tp)}",
+            where=where,
+        )
     if origin is Literal:
         if value in args:
             return value
@@ -125,8 +132,13 @@ def _convert(tp: Any, value: Any, where: str, key: str) -> Any:
         if len(args) == 2 and args[1] is Ellipsis:
             return tuple(_convert(args[0], v, where, f"{key}[{i}]") for i, v in enumerate(value))
         if len(value) != len(args):
-            raise ConfigError(f"{_label(key)}expected {len(args)} values, got {len(value)}", where=where)
-        return tuple(_convert(a, v, where, f"{key}[{i}]") for i, (a, v) in enumerate(zip(args, value, strict=True)))
+            raise ConfigError(
+                f"{_label(key)}expected {len(args)} values, got {len(value)}", where=where
+            )
+        return tuple(
+            _convert(a, v, where, f"{key}[{i}]")
+            for i, (a, v) in enumerate(zip(args, value, strict=True))
+        )
     if origin in (dict, typing.Dict):  # noqa: UP006
         if not isinstance(value, Mapping):
             raise _type_error(tp, value, where, key)

@@ -65,7 +65,9 @@ def run(groups: list[str] | None = None, quick: bool = False) -> list[PerfRow]:
     if unknown:
         from detservo.errors import DetservoError
 
-        raise DetservoError(f"unknown perf group '{unknown[0]}' (groups: {', '.join(BENCH_MODULES)})")
+        raise DetservoError(
+            f"unknown perf group '{unknown[0]}' (groups: {', '.join(BENCH_MODULES)})"
+        )
     rows: list[PerfRow] = []
     for group in names:
         module = importlib.import_module(BENCH_MODULES[group])

@@ -30,7 +30,9 @@ def run(quick: bool = False) -> list[PerfRow]:
 
         t = median_time(do_import, repeats=repeats, warmup=0)
         detail = f"{n} JPEG 640x480, decode + hash + box checks + copy; median of {repeats}"
-        rows.append(PerfRow("datasets", "data import (darknet)", n / t, "images/s", workers, detail))
+        rows.append(
+            PerfRow("datasets", "data import (darknet)", n / t, "images/s", workers, detail)
+        )
         t = median_time(lambda: validate(out, workers=workers), repeats=repeats, warmup=0)
         detail = f"{n} JPEG 640x480, full decode + hash + record checks; median of {repeats}"
         rows.append(PerfRow("datasets", "data validate", n / t, "images/s", workers, detail))

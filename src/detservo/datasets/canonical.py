@@ -98,7 +98,9 @@ class Split:
     def sample(self, index: int) -> Sample:
         boxes, labels = self.targets(index)
         record = self.images[index]
-        return Sample(self.read_image(index), boxes, labels, record, self.annotations_of(record["id"]))
+        return Sample(
+            self.read_image(index), boxes, labels, record, self.annotations_of(record["id"])
+        )
 
     def to_coco(self) -> dict[str, Any]:
         return {
@@ -190,7 +192,9 @@ def load(root: str | os.PathLike) -> Dataset:
 
 def categories(spec: DatasetSpec) -> list[dict[str, Any]]:
     """COCO categories for a spec: id = class index."""
-    return [{"id": i, "name": c.name, "supercategory": "object"} for i, c in enumerate(spec.classes)]
+    return [
+        {"id": i, "name": c.name, "supercategory": "object"} for i, c in enumerate(spec.classes)
+    ]
 
 
 def safe_relpath(name: str) -> str | None:
@@ -290,7 +294,12 @@ class DatasetWriter:
         coco = self.splits.setdefault(split, {"images": [], "annotations": []})
         image_id = self._next_image_id
         self._next_image_id += 1
-        record = {"id": image_id, "file_name": file_name, "width": int(width), "height": int(height)}
+        record = {
+            "id": image_id,
+            "file_name": file_name,
+            "width": int(width),
+            "height": int(height),
+        }
         record.update(record_extra or {})
         coco["images"].append(record)
         xywh = xyxy_to_xywh(boxes)

@@ -50,7 +50,9 @@ def check_image(path: str | os.PathLike, max_pixels: int = MAX_PIXELS) -> ImageC
     return ImageCheck(path, info, digest, None)
 
 
-def parallel_map(fn: Callable[[T], R], items: Iterable[T], workers: int | None = None) -> Iterator[R]:
+def parallel_map(
+    fn: Callable[[T], R], items: Iterable[T], workers: int | None = None
+) -> Iterator[R]:
     """``map`` over a thread pool, in order. Decoding releases the GIL, so threads scale."""
     workers = workers or os.cpu_count() or 1
     if workers == 1:

@@ -40,7 +40,16 @@ def draw_boxes(
         (tw, th), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
         ty = y0 - 2 if y0 - th - base - 2 >= 0 else y0 + th + 2
         cv2.rectangle(out, (x0, ty - th - 2), (x0 + tw + 2, ty + base - 2), colour, -1)
-        cv2.putText(out, text, (x0 + 1, ty - 2), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1, cv2.LINE_AA)
+        cv2.putText(
+            out,
+            text,
+            (x0 + 1, ty - 2),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            scale,
+            (255, 255, 255),
+            1,
+            cv2.LINE_AA,
+        )
     return out
 
 
@@ -55,7 +64,9 @@ def fit(rgb: np.ndarray, width: int, height: int) -> np.ndarray:
     return canvas
 
 
-def tile(images: Sequence[np.ndarray], columns: int | None = None, cell=(320, 240), gap: int = 4) -> np.ndarray:
+def tile(
+    images: Sequence[np.ndarray], columns: int | None = None, cell=(320, 240), gap: int = 4
+) -> np.ndarray:
     """Images in a grid of ``columns`` (default: about square), each fitted into ``cell``."""
     if not images:
         raise ValueError("no images to tile")
@@ -73,5 +84,7 @@ def tile(images: Sequence[np.ndarray], columns: int | None = None, cell=(320, 24
 def caption(rgb: np.ndarray, text: str) -> np.ndarray:
     """``rgb`` with a one-line caption strip on top."""
     strip = np.full((22, rgb.shape[1], 3), 255, np.uint8)
-    cv2.putText(strip, text[:80], (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(
+        strip, text[:80], (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA
+    )
     return np.vstack([strip, rgb])

@@ -56,7 +56,9 @@ def header_size(data: bytes, path: str | Path = "<bytes>") -> tuple[str, int, in
         return "bmp", abs(width), abs(height)
     if data[:4] == b"RIFF" and data[8:12] == b"WEBP":
         return ("webp", *_webp_size(data, path))
-    raise DetservoError("not an image (unknown format; expected JPEG, PNG, BMP or WebP)", where=path)
+    raise DetservoError(
+        "not an image (unknown format; expected JPEG, PNG, BMP or WebP)", where=path
+    )
 
 
 def _jpeg_size(data: bytes, path: str | Path) -> tuple[int, int]:
@@ -181,7 +183,9 @@ def write_image(path: str | Path, rgb: np.ndarray, jpeg_quality: int = 92) -> No
     elif suffix == ".png":
         ok, buf = cv2.imencode(".png", bgr, [cv2.IMWRITE_PNG_COMPRESSION, 3])
     else:
-        raise DetservoError(f"cannot write images of type '{suffix}' (use .jpg or .png)", where=path)
+        raise DetservoError(
+            f"cannot write images of type '{suffix}' (use .jpg or .png)", where=path
+        )
     if not ok:
         raise DetservoError("image encoding failed", where=path)
     path.parent.mkdir(parents=True, exist_ok=True)

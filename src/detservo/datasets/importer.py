@@ -40,11 +40,15 @@ def read_source(src: list[Path], fmt: str, image_root: Path | None = None) -> So
             raise DetservoError("no COCO .json files", where=src[0])
         return coco.read(files, image_root)
     if len(src) != 1:
-        raise DetservoError(f"{fmt} import takes one source (an {'obj.data' if fmt == 'darknet' else 'data.yaml'} or its folder)")
+        raise DetservoError(
+            f"{fmt} import takes one source (an {'obj.data' if fmt == 'darknet' else 'data.yaml'} or its folder)"
+        )
     return darknet.read(src[0]) if fmt == "darknet" else yolo.read(src[0])
 
 
-def check_source(source: Source, max_pixels: int = MAX_PIXELS, workers: int | None = None) -> tuple[Report, list[SourceItem], list]:
+def check_source(
+    source: Source, max_pixels: int = MAX_PIXELS, workers: int | None = None
+) -> tuple[Report, list[SourceItem], list]:
     """Check every item; returns the report, the good items and their (boxes, labels, iscrowd)."""
     report = Report(findings=list(source.report.findings))
     first_by_path: dict[Path, SourceItem] = {}
@@ -52,14 +56,22 @@ def check_source(source: Source, max_pixels: int = MAX_PIXELS, workers: int | No
     for item in source.items:
         key = item.image.resolve() if item.image.exists() else item.image
         if key in first_by_path:
-            item.fail("duplicate-image", item.where, f"image '{item.image}' is listed twice (first at {first_by_path[key].where})")
+            item.fail(
+                "duplicate-image",
+                item.where,
+                f"image '{item.image}' is listed twice (first at {first_by_path[key].where})",
+            )
         else:
             first_by_path[key] = item
             unique.append(item)
     checks = dict(
         zip(
             [id(i) for i in unique],
-            track(parallel_map(lambda it: check_image(it.image, max_pixels), unique, workers), "checking images", total=len(unique)),
+            track(
+                parallel_map(lambda it: check_image(it.image, max_pixels), unique, workers),
+                "checking images",
+                total=len(unique),
+            ),
             strict=True,
         )
     )
@@ -74,7 +86,9 @@ def check_source(source: Source, max_pixels: int = MAX_PIXELS, workers: int | No
             else:
                 info = check.info
                 for conv in info.conversions:
-                    report.note(f"converted-{conv}", item.image, f"{conv} image decoded to 8-bit RGB")
+                    report.note(
+                        f"converted-{conv}", item.image, f"{conv} image decoded to 8-bit RGB"
+                    )
                 if item.declared_size and item.declared_size != (info.width, info.height):
                     item.fail(
                         "size-mismatch",
@@ -82,18 +96,30 @@ def check_source(source: Source, max_pixels: int = MAX_PIXELS, workers: int | No
                         f"record says {item.declared_size[0]} x {item.declared_size[1]} but the image is {info.width} x {info.height}",
                     )
                 if check.digest in first_by_digest:
-                    item.fail("duplicate-image", item.where, f"same image content as {first_by_digest[check.digest].where}")
+                    item.fail(
+                        "duplicate-image",
+                        item.where,
+                        f"same image content as {first_by_digest[check.digest].where}",
+                    )
                 else:
                     first_by_digest[check.digest] = item
                 for box in item.boxes:
-                    to_xyxy = cxcywhn_to_xyxy(box.values, info.width, info.height) if box.normalised else None
+                    to_xyxy = (
+                        cxcywhn_to_xyxy(box.values, info.width, info.height)
+                        if box.normalised
+                        else None
+                    )
                     xyxy = to_xyxy[0] if to_xyxy is not None else xywh_to_xyxy(box.values)[0]
                     result = check_box(xyxy, info.width, info.height)
                     if result.problem:
                         item.fail("bad-box", box.where, result.problem)
                         continue
                     if result.clipped_by > 0:
-                        report.warning("box-clipped", box.where, f"box clipped to the image border ({result.clipped_by:.2f} px)")
+                        report.warning(
+                            "box-clipped",
+                            box.where,
+                            f"box clipped to the image border ({result.clipped_by:.2f} px)",
+                        )
                     boxes.append(result.box)
                     labels.append(box.label)
                     crowd.append(box.iscrowd)
@@ -153,7 +179,9 @@ def import_dataset(
         skipped_records=len(report.skipped),
     )
     with DatasetWriter(out, spec, overwrite=overwrite) as writer:
-        for item, (info, boxes, labels, crowd) in track(list(zip(good, targets, strict=True)), "writing"):
+        for item, (info, boxes, labels, crowd) in track(
+            list(zip(good, targets, strict=True)), "writing"
+        ):
             rel = writer.copy_image(item.image, item.name)
             writer.add_image(item.split, rel, info.width, info.height, boxes, labels, iscrowd=crowd)
     report.stats["images_written"] = len(good)

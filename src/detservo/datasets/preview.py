@@ -44,7 +44,9 @@ def preview_images(
             out = transform(image=sample.image, bboxes=sample.boxes, labels=sample.labels)
             boxes = np.asarray(out["bboxes"], dtype=np.float64).reshape(-1, 4)
             labels = np.asarray(out["labels"], dtype=np.int64)
-            cells.append(caption(draw_boxes(out["image"], boxes, labels, names), f"augmented: {label}"))
+            cells.append(
+                caption(draw_boxes(out["image"], boxes, labels, names), f"augmented: {label}")
+            )
     columns = None
     if transform is not None:
         columns = 2 * max(1, round(np.sqrt(len(picks) / 2)))

@@ -110,7 +110,9 @@ def parse_label_file(path: Path, num_classes: int, item: SourceItem) -> None:
             if not (math.isfinite(v) and 0.0 <= v <= 1.0)
         ]
         if bad:
-            item.fail("coordinate-range", where, f"normalised coordinate {', '.join(bad)} outside [0, 1]")
+            item.fail(
+                "coordinate-range", where, f"normalised coordinate {', '.join(bad)} outside [0, 1]"
+            )
             continue
         if values[2] == 0 or values[3] == 0:
             item.fail("zero-size-box", where, f"zero-{'width' if values[2] == 0 else 'height'} box")

@@ -64,7 +64,9 @@ class DatasetSpec:
 
     @classmethod
     def from_names(cls, name: str, names: list[str], **provenance: Any) -> DatasetSpec:
-        return cls(name=name, classes=tuple(ClassSpec(n) for n in names), provenance=dict(provenance))
+        return cls(
+            name=name, classes=tuple(ClassSpec(n) for n in names), provenance=dict(provenance)
+        )
 
     def with_provenance(self, **provenance: Any) -> DatasetSpec:
         return DatasetSpec(self.name, self.classes, {**self.provenance, **provenance})

@@ -62,7 +62,9 @@ def assign_splits(
     return [names[s] for s in assignment]
 
 
-def _ensure_every_class(assignment: np.ndarray, image_classes: list[set[int]], n_splits: int, n_classes: int) -> None:
+def _ensure_every_class(
+    assignment: np.ndarray, image_classes: list[set[int]], n_splits: int, n_classes: int
+) -> None:
     for c in range(n_classes):
         holders = [i for i, cl in enumerate(image_classes) if c in cl]
         if not holders:
@@ -81,7 +83,9 @@ def _ensure_every_class(assignment: np.ndarray, image_classes: list[set[int]], n
 def split_dataset(root: str | Path, val: float = 0.1, test: float = 0.1, seed: int = 0) -> Dataset:
     """Re-split the dataset at ``root`` (all its images pooled) into train/val/test in place."""
     if not (0 <= val < 1 and 0 <= test < 1 and val + test < 1):
-        raise DetservoError(f"fractions val={val} test={test} must be in [0, 1) with val + test < 1")
+        raise DetservoError(
+            f"fractions val={val} test={test} must be in [0, 1) with val + test < 1"
+        )
     ds = load(root)
     images, anns_by_image = [], defaultdict(list)
     for split in ds.splits.values():
@@ -89,7 +93,10 @@ def split_dataset(root: str | Path, val: float = 0.1, test: float = 0.1, seed: i
         for a in split.annotations:
             anns_by_image[a["image_id"]].append(a)
     images.sort(key=lambda r: r["id"])
-    classes = [{a["category_id"] for a in anns_by_image[r["id"]] if not a.get("iscrowd", 0)} for r in images]
+    classes = [
+        {a["category_id"] for a in anns_by_image[r["id"]] if not a.get("iscrowd", 0)}
+        for r in images
+    ]
     fractions = {"train": 1 - val - test, "val": val, "test": test}
     if len(images) < sum(1 for f in fractions.values() if f > 0):
         raise DetservoError(f"{len(images)} images are too few to split", where=ds.root)

@@ -39,7 +39,11 @@ def dataset_stats(dataset: Dataset) -> dict:
                 "_aspect": aspect.tolist(),
             }
         empty = sum(1 for r in split.images if not split.annotations_of(r["id"]))
-        out["splits"][split_name] = {"images": len(split), "empty_images": empty, "classes": per_class}
+        out["splits"][split_name] = {
+            "images": len(split),
+            "empty_images": empty,
+            "classes": per_class,
+        }
     return out
 
 
@@ -57,7 +61,10 @@ def strip_raw(stats: dict) -> dict:
     """The stats without the raw per-box lists (for printing and JSON)."""
     clean = {"classes": stats["classes"], "splits": {}}
     for s, v in stats["splits"].items():
-        classes = {c: {k: x for k, x in d.items() if not k.startswith("_")} for c, d in v["classes"].items()}
+        classes = {
+            c: {k: x for k, x in d.items() if not k.startswith("_")}
+            for c, d in v["classes"].items()
+        }
         clean["splits"][s] = {**v, "classes": classes}
     return clean
 
@@ -73,10 +80,16 @@ def plot_stats(stats: dict, out: str | Path) -> Path:
     classes = stats["classes"]
     fig, axes = plt.subplots(2, len(classes), figsize=(4 * len(classes), 6.5), squeeze=False)
     for col, name in enumerate(classes):
-        for row, (key, label) in enumerate((("_size", "box size sqrt(w h) [px]"), ("_aspect", "aspect w / h"))):
+        for row, (key, label) in enumerate(
+            (("_size", "box size sqrt(w h) [px]"), ("_aspect", "aspect w / h"))
+        ):
             ax = axes[row][col]
             values_all = [np.asarray(s["classes"][name][key]) for s in stats["splits"].values()]
-            flat = np.concatenate([v for v in values_all if len(v)]) if any(len(v) for v in values_all) else np.array([])
+            flat = (
+                np.concatenate([v for v in values_all if len(v)])
+                if any(len(v) for v in values_all)
+                else np.array([])
+            )
             flat = flat[np.isfinite(flat) & (flat > 0)]
             if len(flat):
                 lo, hi = flat.min(), flat.max()

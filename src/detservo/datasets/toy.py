@@ -50,7 +50,9 @@ def toy_image(rng: np.random.Generator, width: int = 640, height: int = 480):
             cv2.rectangle(img, (x0, y0), (x0 + w - 1, y0 + h - 1), colour, -1)
             mask_box = (x0, y0, x0 + w, y0 + h)
         else:
-            pts = np.array([[x0, y0 + h - 1], [x0 + w - 1, y0 + h - 1], [x0 + w // 2, y0]], np.int32)
+            pts = np.array(
+                [[x0, y0 + h - 1], [x0 + w - 1, y0 + h - 1], [x0 + w // 2, y0]], np.int32
+            )
             cv2.fillConvexPoly(img, pts, colour)
             mask_box = (x0, y0, x0 + w, y0 + h)
         boxes.append(mask_box)
@@ -66,7 +68,9 @@ def _mask_box(img, colour, x0, y0, w, h):
     return (x0 + xs.min(), y0 + ys.min(), x0 + xs.max() + 1, y0 + ys.max() + 1)
 
 
-def write_toy_darknet(root: str | Path, n: int = 100, seed: int = 0, size=(640, 480), val_fraction: float = 0.2) -> Path:
+def write_toy_darknet(
+    root: str | Path, n: int = 100, seed: int = 0, size=(640, 480), val_fraction: float = 0.2
+) -> Path:
     """Write an ``n``-image darknet dataset under ``root``; returns the obj.data path."""
     root = Path(root)
     data = root / "data"
@@ -80,7 +84,10 @@ def write_toy_darknet(root: str | Path, n: int = 100, seed: int = 0, size=(640, 
         rel = f"data/obj/{i:06d}.jpg"
         write_image(root / rel, img)
         norm = xyxy_to_cxcywhn(boxes, *size)
-        lines = "".join(f"{c} {v[0]:.6f} {v[1]:.6f} {v[2]:.6f} {v[3]:.6f}\n" for c, v in zip(labels, norm, strict=True))
+        lines = "".join(
+            f"{c} {v[0]:.6f} {v[1]:.6f} {v[2]:.6f} {v[3]:.6f}\n"
+            for c, v in zip(labels, norm, strict=True)
+        )
         (root / rel).with_suffix(".txt").write_text(lines, encoding="utf-8")
         lists["valid" if i < n_val else "train"].append(rel)
     for key, items in lists.items():

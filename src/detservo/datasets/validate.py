@@ -28,7 +28,9 @@ def validate(root: str | Path, max_pixels: int = MAX_PIXELS, workers: int | None
     return validate_dataset(dataset, max_pixels, workers)
 
 
-def validate_dataset(dataset: Dataset, max_pixels: int = MAX_PIXELS, workers: int | None = None) -> Report:
+def validate_dataset(
+    dataset: Dataset, max_pixels: int = MAX_PIXELS, workers: int | None = None
+) -> Report:
     report = Report()
     root = dataset.root
     want_cats = [(c["id"], c["name"]) for c in categories(dataset.spec)]
@@ -42,22 +44,38 @@ def validate_dataset(dataset: Dataset, max_pixels: int = MAX_PIXELS, workers: in
         ann_file = f"annotations/{split_name}.json"
         got = [(c.get("id"), c.get("name")) for c in split.categories]
         if got != want_cats:
-            report.error("categories", ann_file, f"categories {got} differ from dataset.yaml's {want_cats}")
+            report.error(
+                "categories", ann_file, f"categories {got} differ from dataset.yaml's {want_cats}"
+            )
         records = {}
         for k, rec in enumerate(split.images):
             where = f"{ann_file}: images[{k}] (id {rec.get('id')})"
             n_images += 1
             iid = rec.get("id")
             if iid in image_ids:
-                report.error("duplicate-id", where, f"image id {iid} already used at {image_ids[iid]}")
+                report.error(
+                    "duplicate-id", where, f"image id {iid} already used at {image_ids[iid]}"
+                )
             image_ids[iid] = where
             records[iid] = rec
-            rel = safe_relpath(rec.get("file_name", "")) if isinstance(rec.get("file_name"), str) else None
+            rel = (
+                safe_relpath(rec.get("file_name", ""))
+                if isinstance(rec.get("file_name"), str)
+                else None
+            )
             if rel is None:
-                report.error("unsafe-path", where, f"file_name {rec.get('file_name')!r} is absolute or leaves the dataset folder")
+                report.error(
+                    "unsafe-path",
+                    where,
+                    f"file_name {rec.get('file_name')!r} is absolute or leaves the dataset folder",
+                )
                 continue
             if rel.lower() in by_path:
-                report.error("duplicate-image", where, f"'{rel}' is listed twice (first at {by_path[rel.lower()]})")
+                report.error(
+                    "duplicate-image",
+                    where,
+                    f"'{rel}' is listed twice (first at {by_path[rel.lower()]})",
+                )
                 continue
             by_path[rel.lower()] = where
             jobs.append((where, rec, root / "images" / rel))
@@ -66,31 +84,54 @@ def validate_dataset(dataset: Dataset, max_pixels: int = MAX_PIXELS, workers: in
             n_anns += 1
             aid = ann.get("id")
             if aid in ann_ids:
-                report.error("duplicate-id", where, f"annotation id {aid} already used at {ann_ids[aid]}")
+                report.error(
+                    "duplicate-id", where, f"annotation id {aid} already used at {ann_ids[aid]}"
+                )
             ann_ids[aid] = where
             rec = records.get(ann.get("image_id"))
             if rec is None:
-                report.error("dangling-annotation", where, f"image_id {ann.get('image_id')} is not an image of split '{split_name}'")
+                report.error(
+                    "dangling-annotation",
+                    where,
+                    f"image_id {ann.get('image_id')} is not an image of split '{split_name}'",
+                )
                 continue
             cid = ann.get("category_id")
             if not isinstance(cid, int) or not 0 <= cid < n_classes:
-                report.error("unknown-class", where, f"category_id {cid!r} is not a class (0..{n_classes - 1})")
+                report.error(
+                    "unknown-class",
+                    where,
+                    f"category_id {cid!r} is not a class (0..{n_classes - 1})",
+                )
             bbox = ann.get("bbox")
-            if not (isinstance(bbox, list) and len(bbox) == 4 and all(isinstance(v, (int, float)) for v in bbox)):
+            if not (
+                isinstance(bbox, list)
+                and len(bbox) == 4
+                and all(isinstance(v, (int, float)) for v in bbox)
+            ):
                 report.error("bad-box", where, f"bbox must be 4 numbers, got {bbox!r}")
                 continue
             result = check_box(xywh_to_xyxy(bbox)[0], rec.get("width", 0), rec.get("height", 0))
             if result.problem:
                 report.error("bad-box", where, result.problem)
             elif result.clipped_by > 0:
-                report.warning("box-needs-clipping", where, f"box extends {result.clipped_by:.2f} px past the image border")
+                report.warning(
+                    "box-needs-clipping",
+                    where,
+                    f"box extends {result.clipped_by:.2f} px past the image border",
+                )
             if "iscrowd" not in ann:
                 report.error("missing-field", where, "no 'iscrowd'")
             area = ann.get("area")
             if not isinstance(area, (int, float)):
                 report.error("missing-field", where, "no numeric 'area'")
-            elif not math.isclose(area, bbox[2] * bbox[3], rel_tol=1e-6, abs_tol=1e-6) and "segmentation" not in ann:
-                report.warning("area-mismatch", where, f"area {area:g} differs from w*h {bbox[2] * bbox[3]:g}")
+            elif (
+                not math.isclose(area, bbox[2] * bbox[3], rel_tol=1e-6, abs_tol=1e-6)
+                and "segmentation" not in ann
+            ):
+                report.warning(
+                    "area-mismatch", where, f"area {area:g} differs from w*h {bbox[2] * bbox[3]:g}"
+                )
     checks = track(
         parallel_map(lambda job: check_image(job[2], max_pixels), jobs, workers),
         "validating images",
@@ -103,7 +144,11 @@ def validate_dataset(dataset: Dataset, max_pixels: int = MAX_PIXELS, workers: in
             continue
         info = check.info
         for conv in info.conversions:
-            report.note(f"converted-{conv}", f"images/{rec['file_name']}", f"{conv} image decoded to 8-bit RGB")
+            report.note(
+                f"converted-{conv}",
+                f"images/{rec['file_name']}",
+                f"{conv} image decoded to 8-bit RGB",
+            )
         if (rec.get("width"), rec.get("height")) != (info.width, info.height):
             report.error(
                 "size-mismatch",
@@ -111,8 +156,15 @@ def validate_dataset(dataset: Dataset, max_pixels: int = MAX_PIXELS, workers: in
                 f"record says {rec.get('width')} x {rec.get('height')} but the image is {info.width} x {info.height}",
             )
         if check.digest in by_digest:
-            report.error("duplicate-image", where, f"same image content as {by_digest[check.digest]}")
+            report.error(
+                "duplicate-image", where, f"same image content as {by_digest[check.digest]}"
+            )
         else:
             by_digest[check.digest] = where
-    report.stats = {"splits": len(dataset.splits), "images": n_images, "annotations": n_anns, "classes": n_classes}
+    report.stats = {
+        "splits": len(dataset.splits),
+        "images": n_images,
+        "annotations": n_anns,
+        "classes": n_classes,
+    }
     return report

@@ -26,7 +26,9 @@ def split_name(path: Path, n_files: int) -> str:
             return split
     if n_files == 1:
         return "all"
-    raise DetservoError("cannot tell the split from the file name (want train, val or test in it)", where=path)
+    raise DetservoError(
+        "cannot tell the split from the file name (want train, val or test in it)", where=path
+    )
 
 
 def _load(path: Path) -> dict:
@@ -53,8 +55,14 @@ def read(files: list[Path], image_root: Path | None = None) -> Source:
     for path, data in loaded:
         for k, cat in enumerate(data["categories"]):
             where = f"{path}: categories[{k}]"
-            if not isinstance(cat, dict) or not isinstance(cat.get("id"), int) or not isinstance(cat.get("name"), str):
-                raise DetservoError("category needs an integer 'id' and a string 'name'", where=where)
+            if (
+                not isinstance(cat, dict)
+                or not isinstance(cat.get("id"), int)
+                or not isinstance(cat.get("name"), str)
+            ):
+                raise DetservoError(
+                    "category needs an integer 'id' and a string 'name'", where=where
+                )
             if categories.get(cat["id"], cat["name"]) != cat["name"]:
                 raise DetservoError(
                     f"category id {cat['id']} is '{cat['name']}' here but '{categories[cat['id']]}' in another file",
@@ -75,14 +83,19 @@ def read(files: list[Path], image_root: Path | None = None) -> Source:
                 raise DetservoError("image record needs an integer 'id'", where=where)
             where = f"{where} (id {rec['id']})"
             if rec["id"] in items:
-                raise DetservoError(f"duplicate image id {rec['id']} (first at {items[rec['id']].where})", where=where)
+                raise DetservoError(
+                    f"duplicate image id {rec['id']} (first at {items[rec['id']].where})",
+                    where=where,
+                )
             name = rec.get("file_name")
             rel = safe_relpath(name) if isinstance(name, str) else None
             item = SourceItem(split, root / (rel or "invalid"), rel or "invalid", where)
             items[rec["id"]] = item
             source.items.append(item)
             if rel is None:
-                item.fail("unsafe-path", where, f"file_name {name!r} is absolute or leaves the image root")
+                item.fail(
+                    "unsafe-path", where, f"file_name {name!r} is absolute or leaves the image root"
+                )
                 continue
             w, h = rec.get("width"), rec.get("height")
             if isinstance(w, int) and isinstance(h, int):
@@ -98,26 +111,44 @@ def read(files: list[Path], image_root: Path | None = None) -> Source:
             seen_ann.add(ann.get("id"))
             item = items.get(ann.get("image_id"))
             if item is None:
-                raise DetservoError(f"image_id {ann.get('image_id')} names no image record", where=where)
+                raise DetservoError(
+                    f"image_id {ann.get('image_id')} names no image record", where=where
+                )
             cid = ann.get("category_id")
             if cid not in index:
                 item.fail("unknown-class", where, f"category_id {cid} is not among the categories")
                 continue
             bbox = ann.get("bbox")
-            if not (isinstance(bbox, list) and len(bbox) == 4 and all(isinstance(v, (int, float)) for v in bbox)):
+            if not (
+                isinstance(bbox, list)
+                and len(bbox) == 4
+                and all(isinstance(v, (int, float)) for v in bbox)
+            ):
                 item.fail("bad-box", where, f"bbox must be 4 numbers [x, y, w, h], got {bbox!r}")
                 continue
             if not all(math.isfinite(v) for v in bbox):
                 item.fail("bad-box", where, "bbox has a non-finite value")
                 continue
             if bbox[2] <= 0 or bbox[3] <= 0:
-                item.fail("zero-size-box", where, f"bbox has zero or negative size ({bbox[2]:g} x {bbox[3]:g})")
+                item.fail(
+                    "zero-size-box",
+                    where,
+                    f"bbox has zero or negative size ({bbox[2]:g} x {bbox[3]:g})",
+                )
                 continue
             item.boxes.append(
-                SourceBox(where, index[cid], tuple(float(v) for v in bbox), False, int(bool(ann.get("iscrowd", 0))))
+                SourceBox(
+                    where,
+                    index[cid],
+                    tuple(float(v) for v in bbox),
+                    False,
+                    int(bool(ann.get("iscrowd", 0))),
+                )
             )
     if ids != list(range(len(ids))):
-        source.report.note("category-ids-remapped", files[0], f"category ids {ids} mapped to 0..{len(ids) - 1}")
+        source.report.note(
+            "category-ids-remapped", files[0], f"category ids {ids} mapped to 0..{len(ids) - 1}"
+        )
     return source
 
 

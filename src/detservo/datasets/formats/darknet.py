@@ -78,7 +78,10 @@ def read(src: Path) -> Source:
         raise DetservoError("no 'names' entry", where=obj)
     names_path = _resolve(entries["names"], bases)
     if not names_path.is_file():
-        raise DetservoError(f"names file '{entries['names']}' not found (looked in {bases[0]} and {bases[1]})", where=obj)
+        raise DetservoError(
+            f"names file '{entries['names']}' not found (looked in {bases[0]} and {bases[1]})",
+            where=obj,
+        )
     names = [n.strip() for n in read_text(names_path, "names file").splitlines() if n.strip()]
     if not names:
         raise DetservoError("names file lists no classes", where=names_path)
@@ -86,9 +89,13 @@ def read(src: Path) -> Source:
         try:
             declared = int(entries["classes"])
         except ValueError:
-            raise DetservoError(f"'classes = {entries['classes']}' is not an integer", where=obj) from None
+            raise DetservoError(
+                f"'classes = {entries['classes']}' is not an integer", where=obj
+            ) from None
         if declared != len(names):
-            raise DetservoError(f"classes = {declared} but {names_path.name} lists {len(names)} names", where=obj)
+            raise DetservoError(
+                f"classes = {declared} but {names_path.name} lists {len(names)} names", where=obj
+            )
     source = Source("darknet", obj, names, [])
     listed = [k for k in SPLIT_KEYS if k in entries]
     if not listed:
@@ -101,13 +108,17 @@ def read(src: Path) -> Source:
             if not line or line.startswith("#"):
                 continue
             image = _resolve(line, [*bases, list_path.parent.resolve()])
-            item = SourceItem(SPLIT_KEYS[key], image, _dataset_name(image, bases), f"{list_path}:{lineno}")
+            item = SourceItem(
+                SPLIT_KEYS[key], image, _dataset_name(image, bases), f"{list_path}:{lineno}"
+            )
             label_path = label_path_for(image)
             if label_path.is_file():
                 parse_label_file(label_path, len(names), item)
             elif image.exists():
                 source.report.warning(
-                    "missing-label-file", label_path, "no label file: imported as an image without objects"
+                    "missing-label-file",
+                    label_path,
+                    "no label file: imported as an image without objects",
                 )
             source.items.append(item)
     return source
@@ -154,7 +165,9 @@ def label_lines(split, index: int) -> str:
     anns = [a for a in split.annotations_of(record["id"]) if not a.get("iscrowd", 0)]
     if not anns:
         return ""
-    norm = xyxy_to_cxcywhn(xywh_to_xyxy([a["bbox"] for a in anns]), record["width"], record["height"])
+    norm = xyxy_to_cxcywhn(
+        xywh_to_xyxy([a["bbox"] for a in anns]), record["width"], record["height"]
+    )
     return "".join(
         f"{a['category_id']} {v[0]:.10g} {v[1]:.10g} {v[2]:.10g} {v[3]:.10g}\n"
         for a, v in zip(anns, norm, strict=True)

@@ -108,7 +108,9 @@ def _images(root: Path, entry: str, yml: Path) -> list[tuple[Path, str]]:
                     p = (path.parent / p) if line.startswith("./") else (root / p)
                 out.append((p, f"{path}:{lineno}"))
         return out
-    raise DetservoError(f"split entry '{entry}' is neither a folder nor a .txt list ({path} not found)", where=yml)
+    raise DetservoError(
+        f"split entry '{entry}' is neither a folder nor a .txt list ({path} not found)", where=yml
+    )
 
 
 def write(dataset: Dataset, out: Path) -> None:
