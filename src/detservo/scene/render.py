@@ -1,0 +1,246 @@
+"""The renderer: a world and a camera in, RGB + depth + instance ids out.
+
+    result = render(world, camera, RenderSettings(light=(0.3, 0.2, 0.93)))
+    result.rgb           # (H, W, 3) uint8
+    result.depth         # (H, W) float32, optical-frame Z in metres, 0 = nothing hit
+    result.instance_ids  # (H, W) int32, world.objects[id] is the object; 0 = background
+
+Pipeline: every primitive is cut into the planar faces that face the camera
+(:func:`detservo.scene.primitives.faces_of`), each face is z-buffered into the image
+(:class:`detservo.scene.raster.ZBuffer`), and the face id buffer is turned into
+colours by a palette of shaded face colours
+
+    colour = albedo * (ambient + (1 - ambient) * max(0, n . l))
+
+(n the face's outward normal, l the unit direction towards the light, both world
+frame). Textured plates are warped into their pixels by a homography. Pixels where
+nothing was hit show the settings' background image (or colour).
+
+A camera with distortion is rendered as a larger pinhole image (same fx, fy) that
+covers the distorted field of view, then resampled with the distortion map
+(``cv2.remap``; nearest-neighbour for depth and ids).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from detservo.geometry.camera import Camera
+from detservo.scene.primitives import BOX_FACES, BOX_NORMALS, Box, faces_of, primitive_points
+from detservo.scene.raster import NEAR, ZBuffer
+from detservo.scene.world import World
+
+
+@dataclass
+class RenderSettings:
+    """Lighting and background. ``light``: direction towards the light (world, any length)."""
+
+    light: tuple[float, float, float] = (0.35, 0.25, 0.9)
+    ambient: float = 0.45
+    background: np.ndarray | tuple[int, int, int] = (70, 70, 75)  # RGB image (H, W, 3) or colour
+
+
+@dataclass
+class RenderResult:
+    rgb: np.ndarray
+    depth: np.ndarray
+    instance_ids: np.ndarray
+    camera: Camera
+    # label bookkeeping, in the pinhole canvas (= the image when there is no distortion):
+    silhouettes: dict[int, np.ndarray] = field(default_factory=dict)  # instance -> (N, 2) px
+    canvas_ids: np.ndarray | None = None
+    canvas_offset: tuple[int, int] = (0, 0)  # canvas pixel = image pinhole pixel + offset
+
+
+def render(world: World, camera: Camera, settings: RenderSettings | None = None) -> RenderResult:
+    """Render ``world`` seen by ``camera`` (see module doc)."""
+    settings = settings or RenderSettings()
+    if camera.has_distortion:
+        return _render_distorted(world, camera, settings)
+    return _render_pinhole(
+        world, camera, settings, camera.width, camera.height, camera.cx, camera.cy, (0, 0)
+    )
+
+
+class _Compiled:
+    """The world's primitives as arrays: boxes vectorised, others kept as objects."""
+
+    def __init__(self, world: World):
+        prims = world.primitives
+        boxes = [p for p in prims if isinstance(p, Box)]
+        self.others = [p for p in prims if not isinstance(p, Box)]
+        self.n_boxes = len(boxes)
+        if boxes:
+            V = np.stack([b.vertices() for b in boxes])  # (Nb, 8, 3)
+            R = np.stack([b.T_world[:3, :3] for b in boxes])
+            self.box_normals = np.einsum("fj,bij->bfi", BOX_NORMALS, R)  # (Nb, 6, 3)
+            self.box_faces = V[:, np.array(BOX_FACES)]  # (Nb, 6, 4, 3)
+            self.box_offsets = np.einsum("bfi,bfi->bf", self.box_normals, self.box_faces[:, :, 0])
+            self.box_colours = np.array([b.colour for b in boxes], dtype=float)
+            self.box_instances = [b.instance for b in boxes]
+            centres = V.mean(axis=1)
+            radii = np.linalg.norm(V - centres[:, None], axis=2).max(axis=1)
+        else:
+            centres, radii = np.zeros((0, 3)), np.zeros(0)
+        oc, orad = [], []
+        for p in self.others:
+            pts = primitive_points(p)
+            c = pts.mean(axis=0)
+            oc.append(c)
+            orad.append(np.linalg.norm(pts - c, axis=1).max())
+        self.centres = np.concatenate([centres, np.array(oc).reshape(-1, 3)])
+        self.radii = np.concatenate([radii, np.array(orad)])
+        self.size = len(prims)
+
+
+def _compiled(world: World) -> _Compiled:
+    c = getattr(world, "_compiled_cache", None)
+    if c is None or c.size != len(world.primitives):
+        c = _Compiled(world)
+        world._compiled_cache = c
+    return c
+
+
+def _visible_spheres(centres_cam, radii, width, height, fx, fy, cx, cy) -> np.ndarray:
+    """Bounding spheres (camera frame) that may intersect the view frustum."""
+    planes = np.array(
+        [[fx, 0.0, cx], [-fx, 0.0, width - cx], [0.0, fy, cy], [0.0, -fy, height - cy]]
+    )
+    planes /= np.linalg.norm(planes, axis=1, keepdims=True)
+    dist = centres_cam @ planes.T
+    return (centres_cam[:, 2] + radii > NEAR) & (dist > -radii[:, None] - 1e-3).all(axis=1)
+
+
+def _render_pinhole(world, camera, settings, width, height, cx, cy, offset) -> RenderResult:
+    T_cw = camera.T_camera_world
+    R, t = T_cw[:3, :3], T_cw[:3, 3]
+    eye = camera.position
+    zb = ZBuffer(width, height, camera.fx, camera.fy, cx, cy)
+    light = np.asarray(settings.light, dtype=float)
+    light = light / np.linalg.norm(light)
+    ambient = float(settings.ambient)
+    bg = settings.background
+    bg_image = isinstance(bg, np.ndarray)
+    colours = [np.zeros(3) if bg_image else np.asarray(bg, float) / 255.0]
+    instances = [0]
+    textured = []
+    labelled = world.labelled_instances()
+    hull_points: dict[int, list[np.ndarray]] = {}
+    comp = _compiled(world)
+    visible = _visible_spheres(
+        comp.centres @ R.T + t, comp.radii, width, height, camera.fx, camera.fy, cx, cy
+    )
+
+    def emit(P, n_cam, colour, instance):
+        fid = len(colours)
+        uv = zb.draw(P, n_cam, fid)
+        if uv is None:
+            return None, fid
+        colours.append(colour)
+        instances.append(instance)
+        if instance in labelled:
+            hull_points.setdefault(instance, []).append(uv)
+        return uv, fid
+
+    nb = comp.n_boxes
+    vis_boxes = np.flatnonzero(visible[:nb])
+    if len(vis_boxes):
+        normals = comp.box_normals[vis_boxes]
+        front = normals @ eye - comp.box_offsets[vis_boxes] > 0
+        shade = ambient + (1.0 - ambient) * np.maximum(0.0, normals @ light)
+        faces_cam = comp.box_faces[vis_boxes] @ R.T + t
+        normals_cam = normals @ R.T
+        for j, k in zip(*np.nonzero(front), strict=True):
+            b = vis_boxes[j]
+            emit(
+                faces_cam[j, k],
+                normals_cam[j, k],
+                shade[j, k] * comp.box_colours[b],
+                comp.box_instances[b],
+            )
+    for i in np.flatnonzero(visible[nb:]):
+        prim = comp.others[i]
+        for face in faces_of(prim, eye, camera.fx):
+            P = face.vertices @ R.T + t
+            sh = ambient + (1.0 - ambient) * max(0.0, float(face.normal @ light))
+            uv, fid = emit(P, R @ face.normal, sh * np.asarray(face.colour), face.instance)
+            if (
+                uv is not None
+                and face.texture is not None
+                and len(uv) == 4
+                and P[:, 2].min() >= NEAR
+            ):
+                textured.append((fid, uv, sh, face.texture))
+    palette = np.zeros((len(colours), 4), np.uint8)
+    palette[:, :3] = np.clip(np.round(np.asarray(colours) * 255.0), 0, 255)
+    rgba = np.take(palette.view(np.uint32).reshape(-1), zb.face_id)
+    rgb = cv2.cvtColor(rgba.view(np.uint8).reshape(height, width, 4), cv2.COLOR_RGBA2RGB)
+    for fid, uv, shade_f, tex in textured:
+        _apply_texture(rgb, zb.face_id, fid, uv, shade_f, tex)
+    if bg_image:
+        background = (zb.face_id == 0).view(np.uint8)
+        if bg.shape[:2] != (height, width):
+            bg = cv2.resize(bg, (width, height), interpolation=cv2.INTER_LINEAR)
+        cv2.copyTo(np.ascontiguousarray(bg, dtype=np.uint8), background, rgb)
+    inst = np.take(np.asarray(instances, dtype=np.int32), zb.face_id)
+    silhouettes = {i: np.concatenate(pts, axis=0) for i, pts in hull_points.items()}
+    return RenderResult(rgb, zb.depth(), inst, camera, silhouettes, inst, offset)
+
+
+def _apply_texture(rgb, face_id, fid, uv, shade, tex) -> None:
+    h, w = face_id.shape
+    x0 = max(0, int(np.floor(uv[:, 0].min())))
+    y0 = max(0, int(np.floor(uv[:, 1].min())))
+    x1 = min(w, int(np.ceil(uv[:, 0].max())) + 1)
+    y1 = min(h, int(np.ceil(uv[:, 1].max())) + 1)
+    if x0 >= x1 or y0 >= y1:
+        return
+    mask = face_id[y0:y1, x0:x1] == fid
+    if not mask.any():
+        return
+    th, tw = tex.shape[:2]
+    src = np.array(
+        [[-0.5, -0.5], [tw - 0.5, -0.5], [tw - 0.5, th - 0.5], [-0.5, th - 0.5]], np.float32
+    )
+    dst = (uv - (x0, y0)).astype(np.float32)
+    H = cv2.getPerspectiveTransform(src, dst)
+    warped = cv2.warpPerspective(
+        tex, H, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
+    shaded = np.clip(warped.astype(np.float32) * shade, 0, 255).astype(np.uint8)
+    np.copyto(rgb[y0:y1, x0:x1], shaded, where=mask[:, :, None])
+
+
+@lru_cache(maxsize=8)
+def _distortion_maps(width, height, fx, fy, cx, cy, dist):
+    cam = Camera(width=width, height=height, fx=fx, fy=fy, cx=cx, cy=cy, dist=dist)
+    uu, vv = np.meshgrid(np.arange(width, dtype=float), np.arange(height, dtype=float))
+    xy = cam.undistort_pixels(np.stack([uu.ravel(), vv.ravel()], axis=1))
+    mx = (fx * xy[:, 0] + cx).reshape(height, width)
+    my = (fy * xy[:, 1] + cy).reshape(height, width)
+    ox = int(np.floor(min(mx.min(), 0.0))) - 1
+    oy = int(np.floor(min(my.min(), 0.0))) - 1
+    cw = int(np.ceil(max(mx.max(), width - 1))) + 2 - ox
+    ch = int(np.ceil(max(my.max(), height - 1))) + 2 - oy
+    return (mx - ox).astype(np.float32), (my - oy).astype(np.float32), -ox, -oy, cw, ch
+
+
+def _render_distorted(world, camera, settings) -> RenderResult:
+    mx, my, ox, oy, cw, ch = _distortion_maps(
+        camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy, camera.dist
+    )
+    bg = settings.background
+    if isinstance(bg, np.ndarray):
+        settings = RenderSettings(settings.light, settings.ambient, cv2.resize(bg, (cw, ch)))
+    canvas = _render_pinhole(
+        world, camera, settings, cw, ch, camera.cx + ox, camera.cy + oy, (ox, oy)
+    )
+    rgb = cv2.remap(canvas.rgb, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    depth = cv2.remap(canvas.depth, mx, my, cv2.INTER_NEAREST)
+    ids = cv2.remap(canvas.instance_ids.astype(np.float32), mx, my, cv2.INTER_NEAREST)
+    ids = ids.astype(np.int32)
+    return RenderResult(rgb, depth, ids, camera, canvas.silhouettes, canvas.instance_ids, (ox, oy))
