@@ -130,7 +130,7 @@ def build_pipeline(
     ``seed`` seeds every transform (None: fresh OS entropy). Bad recipes raise
     :class:`detservo.errors.ConfigError` naming the file and key.
     """
-    where = str(recipe) if isinstance(recipe, (str, Path)) else "<recipe>"
+    where = str(recipe) if isinstance(recipe, (str, Path)) else "<dict>"
     rec = load_recipe(recipe)
     try:
         transforms = build_transforms(rec, mean_rgb=mean_rgb, where=where)

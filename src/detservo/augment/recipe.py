@@ -30,9 +30,31 @@ def _check_p(p: float) -> None:
         raise ValueError(f"p must be in [0, 1], got {p}")
 
 
-def _check_fill(fill: Fill) -> None:
-    if isinstance(fill, tuple) and not all(0 <= v <= 255 for v in fill):
-        raise ValueError(f"fill colour must be RGB values in [0, 255], got {list(fill)}")
+def _normalise_fill(step: Any) -> None:
+    """Check ``step.fill`` (an RGB triple or 'dataset_mean') and store it as a tuple."""
+    fill = step.fill
+    if fill == "dataset_mean":
+        return
+    ok = (
+        isinstance(fill, (list, tuple))
+        and len(fill) == 3
+        and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and 0 <= v <= 255 for v in fill
+        )
+    )
+    if not ok:
+        raise ValueError(
+            f"fill must be an RGB triple [r, g, b] in 0-255 or 'dataset_mean', got {fill!r}"
+        )
+    object.__setattr__(step, "fill", tuple(float(v) for v in fill))
+
+
+def _check_fraction(name: str, value: float | None, allow_zero: bool = False) -> None:
+    if value is None:
+        return
+    low_ok = value >= 0.0 if allow_zero else value > 0.0
+    if not (low_ok and value <= 1.0):
+        raise ValueError(f"{name} must be in {'[0' if allow_zero else '(0'}, 1], got {value}")
 
 
 @dataclass(frozen=True)
@@ -61,12 +83,12 @@ class CropAndPadStep:
 
     percent: tuple[float, float] = (-0.15, 0.25)
     sample_independently: bool = True
-    fill: Fill = (0.0, 0.0, 0.0)
+    fill: Any = (0.0, 0.0, 0.0)  # Fill: [r, g, b] or 'dataset_mean'
     p: float = 1.0
 
     def __post_init__(self):
         _check_p(self.p)
-        _check_fill(self.fill)
+        _normalise_fill(self)
         lo, hi = self.percent
         if not -0.5 < lo <= hi:
             raise ValueError(f"percent must satisfy -0.5 < low <= high, got {list(self.percent)}")
@@ -79,13 +101,21 @@ class HideAndSeekStep:
     cell_sizes: tuple[int, ...] = (0, 16, 32, 44, 56)
     reference_size: int = 224
     hide_prob: float = 0.5
-    fill: Fill = "dataset_mean"
+    fill: Any = "dataset_mean"  # Fill: [r, g, b] or 'dataset_mean'
     min_visibility: float | None = None
     p: float = 1.0
 
     def __post_init__(self):
         _check_p(self.p)
-        _check_fill(self.fill)
+        _normalise_fill(self)
+        if not self.cell_sizes or any(s < 0 for s in self.cell_sizes):
+            raise ValueError(
+                f"cell_sizes must be a non-empty list of sizes >= 0, got {list(self.cell_sizes)}"
+            )
+        if self.reference_size <= 0:
+            raise ValueError(f"reference_size must be > 0, got {self.reference_size}")
+        _check_fraction("hide_prob", self.hide_prob, allow_zero=True)
+        _check_fraction("min_visibility", self.min_visibility)
 
 
 @dataclass(frozen=True)
@@ -104,6 +134,16 @@ class CutMixStep:
 
     def __post_init__(self):
         _check_p(self.p)
+        lo, hi = self.area_range
+        if not 0.0 < lo <= hi <= 1.0:
+            raise ValueError(
+                f"area_range must satisfy 0 < low <= high <= 1, got {list(self.area_range)}"
+            )
+        if not (self.beta[0] > 0 and self.beta[1] > 0):
+            raise ValueError(f"beta parameters must be > 0, got {list(self.beta)}")
+        _check_fraction("min_visibility", self.min_visibility)
+        if self.cache_size < 1:
+            raise ValueError(f"cache_size must be >= 1, got {self.cache_size}")
 
 
 @dataclass(frozen=True)
