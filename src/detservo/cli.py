@@ -281,6 +281,28 @@ def data_preview(
     typer.echo(f"wrote {out}")
 
 
+@data_app.command("augment")
+def data_augment(
+    dataset: Annotated[Path, typer.Argument(help="Canonical dataset folder (needs a train split).")],
+    recipe: Annotated[Path, typer.Option(help="Augmentation recipe (training/augment-*.yaml).")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="New dataset folder to write.")],
+    copies: Annotated[int, typer.Option(help="Augmented copies per training image.")] = 4,
+    seed: Annotated[int, typer.Option(help="Random seed (same seed, same dataset).")] = 0,
+    overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
+):
+    """Write COPIES augmented copies of each training image; val and test are copied untouched.
+
+    Copy c gets the recipe's c-th rotation (cycling), so --copies 4 with the paper recipe
+    gives every image at 0, 90, 180 and 270 degrees.
+
+    Example: detservo data augment datasets/mine --recipe training/augment-paper.yaml --copies 4 --out datasets/mine-aug
+    """
+    from detservo.augment.offline import augment_dataset
+
+    counts = augment_dataset(dataset, recipe, out, copies=copies, seed=seed, overwrite=overwrite)
+    typer.echo(f"wrote {out}: " + ", ".join(f"{k}: {v} images" for k, v in counts.items()))
+
+
 @app.command("perf")
 def perf(
     out: Annotated[Path | None, typer.Option(help="Also write the rows as JSON.")] = None,
