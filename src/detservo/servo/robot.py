@@ -1,0 +1,280 @@
+"""The robot's parameters as typed config (``servo/robots/<name>.yaml``).
+
+Every number the servo uses lives here, with its unit; the YAML is loaded with
+:func:`detservo.config.load_config` (strict keys: a misspelt key is an error naming it
+and the file). Values are checked once, at construction; nothing falls back silently.
+The defaults of ``servo/robots/robotino.yaml`` follow the reference doc
+(``rcll-domain-facts.md``, sections 4 and 7-10); the few values detservo had to choose
+are marked there.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from detservo.config import load_config
+from detservo.errors import ConfigError
+
+Vec3 = tuple[float, float, float]
+
+
+def _positive(name: str, *values: float) -> None:
+    for v in values:
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be > 0, got {v}")
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Eye-in-hand camera: pinhole intrinsics (pixels), image size, frame rate (1/s), and
+    where it sits: the camera rides on the gripper's x/y carriages (not on z), level,
+    looking along the base's +x axis."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    rate_hz: float
+    dist: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
+    #: camera centre relative to the carriage reference point, base axes (x fwd, y left, z up), m
+    camera_from_carriage: Vec3 = (0.07, -0.004, 0.0375)
+
+    def __post_init__(self):
+        _positive(
+            "camera width/height/fx/fy/rate_hz",
+            self.width,
+            self.height,
+            self.fx,
+            self.fy,
+            self.rate_hz,
+        )
+
+    @property
+    def K(self) -> np.ndarray:
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class BaseAxisConfig:
+    """One axis of the base P controller (x, y in m and m/s; yaw in rad and rad/s).
+
+    ``v = sign(e) max(v_min, min(v_max, accel t, |e| v_max / (decel_factor decel_distance)))``
+    outside ``tolerance``, 0 inside; the P gain is ``v_max / (decel_factor decel_distance)``."""
+
+    v_max: float
+    v_min: float
+    accel: float
+    decel_distance: float
+    decel_factor: float
+    tolerance: float
+
+    def __post_init__(self):
+        _positive(
+            "base axis v_max/accel/decel_distance/decel_factor/tolerance",
+            self.v_max,
+            self.accel,
+            self.decel_distance,
+            self.decel_factor,
+            self.tolerance,
+        )
+        if not (0 <= self.v_min <= self.v_max):
+            raise ValueError(f"v_min must be in [0, v_max], got {self.v_min}")
+
+    @property
+    def gain(self) -> float:
+        """P gain, 1/s."""
+        return self.v_max / (self.decel_factor * self.decel_distance)
+
+
+@dataclass(frozen=True)
+class DriveConfig:
+    """The drive's own limits (what the motor controller enforces under the servo)."""
+
+    trans_accel: float  # m/s^2
+    trans_decel: float  # m/s^2
+    rot_accel: float  # rad/s^2
+    rot_decel: float  # rad/s^2
+    cycle_s: float  # s
+    top_speed: float  # m/s
+    radius: float  # m, footprint for collisions
+
+    def __post_init__(self):
+        _positive(
+            "drive limits",
+            self.trans_accel,
+            self.trans_decel,
+            self.rot_accel,
+            self.rot_decel,
+            self.cycle_s,
+            self.top_speed,
+            self.radius,
+        )
+
+
+@dataclass(frozen=True)
+class BaseConfig:
+    x: BaseAxisConfig
+    y: BaseAxisConfig
+    yaw: BaseAxisConfig
+    control_period_s: float
+    drive: DriveConfig
+
+    def axes(self) -> tuple[BaseAxisConfig, BaseAxisConfig, BaseAxisConfig]:
+        return (self.x, self.y, self.yaw)
+
+
+@dataclass(frozen=True)
+class StepperAxisConfig:
+    """One gripper axis: steps per metre (microstepping included) and travel (m)."""
+
+    steps_per_m: float
+    travel_min: float
+    travel_max: float
+
+    def __post_init__(self):
+        _positive("steps_per_m", self.steps_per_m)
+        if not self.travel_max > self.travel_min:
+            raise ValueError(f"travel_max must exceed travel_min ({self.travel_min})")
+
+
+@dataclass(frozen=True)
+class GripperConfig:
+    """3-axis Cartesian gripper on stepper motors.
+
+    Gripper coordinates (x, y, z) are the axis positions in metres; the end effector
+    (finger centre) is at ``origin_in_base + (x, y, z)`` in the base frame. The carriage
+    reference point that carries the camera is at ``end effector + carriage_from_end_effector``
+    with z taken at the z axis' zero (the camera does not ride on z)."""
+
+    max_speed_steps: float  # steps/s
+    accel_steps: float  # steps/s^2
+    x: StepperAxisConfig
+    y: StepperAxisConfig
+    z: StepperAxisConfig
+    origin_in_base: Vec3
+    carriage_from_end_effector: Vec3
+    home: Vec3
+    resend_moving: Vec3  # m: re-send the target when it moved more than this, gripper moving
+    resend_idle: Vec3  # m: ... gripper standing
+    aligned_tolerance: Vec3  # m: "aligned" when |error| below this per axis
+    finger_time_s: float
+
+    def __post_init__(self):
+        _positive(
+            "gripper max_speed_steps/accel_steps/finger_time_s",
+            self.max_speed_steps,
+            self.accel_steps,
+            self.finger_time_s,
+        )
+        for ax, h in zip(self.axes(), self.home, strict=True):
+            if not ax.travel_min <= h <= ax.travel_max:
+                raise ValueError(f"gripper home {self.home} is outside the travel limits")
+
+    def axes(self) -> tuple[StepperAxisConfig, StepperAxisConfig, StepperAxisConfig]:
+        return (self.x, self.y, self.z)
+
+    def travel_min(self) -> np.ndarray:
+        return np.array([a.travel_min for a in self.axes()])
+
+    def travel_max(self) -> np.ndarray:
+        return np.array([a.travel_max for a in self.axes()])
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    """Tracking filter (reference doc section 6)."""
+
+    gate_m: float
+    weights: tuple[float, ...]  # newest first
+    on_miss: Literal["expected", "skip"]
+    method: Literal["paper", "exact"]
+    workpiece_class: str = "workpiece"
+    conveyor_class: str = "conveyor"
+    slide_class: str = "slide"
+    min_score: float = 0.0
+
+    def __post_init__(self):
+        _positive("gate_m", self.gate_m)
+        if not self.weights or any(not (w >= 0) for w in self.weights) or sum(self.weights) <= 0:
+            raise ValueError(f"weights must be >= 0 with a positive sum, got {self.weights}")
+
+
+@dataclass(frozen=True)
+class TargetOffsetsConfig:
+    """Target-pose offsets (reference doc section 7), metres."""
+
+    pick_z: float
+    put_conveyor_z: float
+    put_slide_z: float
+    put_into_machine: float
+    base_offset: float
+    search_distance: float
+
+
+@dataclass(frozen=True)
+class SequencingConfig:
+    """Task sequencing thresholds (reference doc section 10)."""
+
+    search_min_seen: int  # frames in a row
+    search_pose_tolerance_m: float
+    search_pose_tolerance_rad: float
+    search_timeout_s: float
+    move_max_missed: int  # more than this many misses in a row: back to Search
+    fine_tune_max_missed: int
+    grasp_down_pick: float  # m below the servo target
+    grasp_down_put: float
+    grasp_up_pick: float  # m above the servo target
+    grasp_up_put: float
+    back_off_m: float
+    move_timeout_s: float
+    fine_tune_timeout_s: float
+    grasp_step_timeout_s: float
+    max_searches: int  # Search entered more often than this: Failed
+
+    def __post_init__(self):
+        for name in ("search_min_seen", "move_max_missed", "fine_tune_max_missed", "max_searches"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0")
+        _positive(
+            "sequencing timeouts",
+            self.search_timeout_s,
+            self.move_timeout_s,
+            self.fine_tune_timeout_s,
+            self.grasp_step_timeout_s,
+        )
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    name: str
+    camera: CameraConfig
+    base: BaseConfig
+    gripper: GripperConfig
+    tracking: TrackingConfig
+    targets: TargetOffsetsConfig
+    sequencing: SequencingConfig
+    notes: dict[str, str] = field(default_factory=dict)
+
+
+#: Where the shipped robot files live in a source checkout.
+ROBOTS_DIR = Path(__file__).resolve().parents[3] / "servo" / "robots"
+
+
+def load_robot(source: str | Path | dict | None = None) -> RobotConfig:
+    """Load a robot config: a YAML path, a mapping, a shipped name ("robotino"), or None
+    for ``servo/robots/robotino.yaml``."""
+    if source is None:
+        source = "robotino"
+    if isinstance(source, str) and not source.endswith((".yaml", ".yml")) and "/" not in source:
+        path = ROBOTS_DIR / f"{source}.yaml"
+        if not path.is_file():
+            raise ConfigError(f"no shipped robot named '{source}' (looked in {ROBOTS_DIR})")
+        source = path
+    return load_config(RobotConfig, source)

@@ -1,0 +1,142 @@
+"""Tasks, machine interfaces and the target poses of base and gripper.
+
+Machine frame (reference doc section 1): origin at the belt centre, x along the belt from
+the output to the input, z up. The input face is at ``+x``, the output face at ``-x``:
+
+    input belt end  (+L, 0, h_belt),   output belt end (-L, 0, h_belt),   L = 0.175 m,
+    shelf slot k    (+L, o_k, h_shelf) (cap station, input face),
+    slide           (+L, o_slide, h_slide) (ring station, input face).
+
+The robot approaches a face along its inward normal ``n`` (``machine_yaw + pi`` for the
+input face, ``machine_yaw`` for the output face). With ``p`` the tracked position (odom):
+
+    gripper target   g = p + (0, 0, dz) + d_in n          (dz, d_in from the task; d_in only for puts)
+    base target      (g_xy - base_offset n, yaw(n))       (facing the face)
+    search pose      (c + o m + search_distance (-n), yaw(n)), c the machine centre,
+                     m the face's lateral axis, o the interface's lateral offset.
+
+The search pose is laterally aligned with the interface (detservo's choice: the doc's
+pose on the machine centre line would put the slide, 0.28 m off centre, out of view).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from detservo.errors import DetservoError
+from detservo.geometry.planar import Pose2, compose, wrap_angle
+from detservo.servo.robot import TargetOffsetsConfig
+
+Action = Literal["pick", "put"]
+PLACES = ("input", "output", "shelf-left", "shelf-middle", "shelf-right", "slide")
+
+
+@dataclass(frozen=True)
+class MachineGeometry:
+    """Interface geometry of an MPS in its own frame (m); defaults: reference doc section 1.
+    Shelf slots are named as seen by the robot facing the input face (machine -y is on
+    its left)."""
+
+    belt_half_length: float = 0.175
+    belt_height: float = 0.895
+    shelf_height: float = 0.89
+    shelf_offsets: dict[str, float] = field(
+        default_factory=lambda: {"left": -0.30, "middle": -0.20, "right": -0.10}
+    )
+    slide_offset: float = -0.28
+    slide_height: float = 0.91
+    footprint: tuple[float, float] = (0.35, 0.70)  # m, along machine x and y
+
+
+@dataclass(frozen=True)
+class Task:
+    """``action`` on ``machine`` at ``place``; written ``pick:C-BS:output``."""
+
+    action: Action
+    machine: str
+    place: str
+
+    def __post_init__(self):
+        if self.action not in ("pick", "put"):
+            raise DetservoError(f"task action must be 'pick' or 'put', got {self.action!r}")
+        if self.place not in PLACES:
+            raise DetservoError(f"unknown place {self.place!r} (one of {', '.join(PLACES)})")
+        if self.action == "put" and self.place.startswith("shelf"):
+            raise DetservoError("a put goes to a conveyor (input/output) or the slide, not a shelf")
+        if self.action == "pick" and self.place == "slide":
+            raise DetservoError("nothing is picked from a slide")
+
+    @staticmethod
+    def parse(text: str) -> Task:
+        parts = str(text).split(":")
+        if len(parts) != 3 or not all(parts):
+            raise DetservoError(
+                f"task must be ACTION:MACHINE:PLACE (e.g. pick:C-BS:output), got {text!r}"
+            )
+        return Task(parts[0], parts[1], parts[2])  # type: ignore[arg-type]
+
+    def __str__(self) -> str:
+        return f"{self.action}:{self.machine}:{self.place}"
+
+    @property
+    def target_kind(self) -> Literal["workpiece", "conveyor", "slide"]:
+        """What the camera looks for: the workpiece for a pick, the belt end or the slide for a put."""
+        if self.action == "pick":
+            return "workpiece"
+        return "slide" if self.place == "slide" else "conveyor"
+
+
+def interface_in_machine(task: Task, geo: MachineGeometry) -> tuple[np.ndarray, float]:
+    """The interface point ``(x, y, z)`` in the machine frame and the yaw (machine frame)
+    of the face's inward normal."""
+    L = geo.belt_half_length
+    if task.place == "input":
+        return np.array([L, 0.0, geo.belt_height]), math.pi
+    if task.place == "output":
+        return np.array([-L, 0.0, geo.belt_height]), 0.0
+    if task.place == "slide":
+        return np.array([L, geo.slide_offset, geo.slide_height]), math.pi
+    slot = task.place.split("-", 1)[1]
+    return np.array([L, geo.shelf_offsets[slot], geo.shelf_height]), math.pi
+
+
+def expected_position(task: Task, T_odom_machine: Pose2, geo: MachineGeometry):
+    """Expected target position (odom, 3D) and the face's inward normal yaw (odom)."""
+    p_m, n_yaw_m = interface_in_machine(task, geo)
+    x, y, _ = compose(T_odom_machine, (float(p_m[0]), float(p_m[1]), 0.0))
+    return np.array([x, y, p_m[2]]), float(wrap_angle(T_odom_machine[2] + n_yaw_m))
+
+
+def gripper_target(p_odom, task: Task, normal_yaw: float, off: TargetOffsetsConfig) -> np.ndarray:
+    """Gripper (end-effector) target in odom from the tracked position."""
+    p = np.asarray(p_odom, dtype=np.float64)
+    n = np.array([math.cos(normal_yaw), math.sin(normal_yaw), 0.0])
+    if task.action == "pick":
+        return p + np.array([0.0, 0.0, off.pick_z])
+    dz = off.put_slide_z if task.place == "slide" else off.put_conveyor_z
+    return p + np.array([0.0, 0.0, dz]) + off.put_into_machine * n
+
+
+def base_target(g_odom, normal_yaw: float, off: TargetOffsetsConfig) -> Pose2:
+    """Base target: the gripper target moved back ``base_offset`` along the normal, facing it."""
+    g = np.asarray(g_odom, dtype=np.float64)
+    c, s = math.cos(normal_yaw), math.sin(normal_yaw)
+    return (
+        float(g[0] - off.base_offset * c),
+        float(g[1] - off.base_offset * s),
+        float(wrap_angle(normal_yaw)),
+    )
+
+
+def search_pose(
+    task: Task, T_odom_machine: Pose2, geo: MachineGeometry, off: TargetOffsetsConfig
+) -> Pose2:
+    """Where navigation takes the robot before servoing (see the module docstring)."""
+    p_m, n_yaw_m = interface_in_machine(task, geo)
+    out = -math.cos(n_yaw_m)  # outward normal along machine x (+1 input, -1 output)
+    local = (out * off.search_distance, float(p_m[1]), wrap_angle(n_yaw_m))
+    return compose(T_odom_machine, local)

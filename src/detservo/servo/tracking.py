@@ -1,0 +1,207 @@
+"""Tracking the target across frames (reference doc section 6).
+
+1. Seed: when tracking starts, the expected position (from the known machine pose,
+   :mod:`detservo.servo.targets`) fills the filter's history.
+2. Measure: every box of the wanted class is triangulated (camera frame) and mapped
+   to the odometry frame, ``p_odom = T_odom_camera p_camera``.
+3. Associate: the measurement nearest (Euclidean, 3D) to the current estimate is taken,
+   and only if it lies within the gate (0.4 m); boxes that cannot be triangulated
+   (NaN, no area, behind the camera) are rejected and counted, never used.
+4. Smooth: a weighted moving average over the last N positions, newest first,
+   ``p = sum_i w_i p_i / sum_i w_i`` (weights 0.4, 0.3, 0.15, 0.1, 0.05). A frame without
+   an accepted measurement either feeds the expected position (``on_miss="expected"``,
+   the paper-era filter) or is skipped (``on_miss="skip"``), and the misses in a row are
+   counted.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from detservo.errors import DetservoError
+from detservo.geometry.triangulate import face_alpha, triangulate
+from detservo.servo.robot import TrackingConfig
+
+
+@dataclass(frozen=True)
+class Detection:
+    """One detector output: box xyxy (pixels), class id, score."""
+
+    box: tuple[float, float, float, float]
+    class_id: int
+    score: float = 1.0
+
+    @staticmethod
+    def coerce(d) -> Detection:
+        """Accept a Detection, or a ``(box, class_id, score)`` tuple, or a mapping."""
+        if isinstance(d, Detection):
+            return d
+        if isinstance(d, dict):
+            return Detection(tuple(d["box"]), int(d["class_id"]), float(d.get("score", 1.0)))
+        box, cid, *rest = d
+        return Detection(tuple(box), int(cid), float(rest[0]) if rest else 1.0)
+
+
+class MovingAverage:
+    """Weighted moving average of 3D points, newest first (weights renormalised over
+    the entries present)."""
+
+    def __init__(self, weights: tuple[float, ...]):
+        self.weights = np.asarray(weights, dtype=np.float64)
+        self.history: deque[np.ndarray] = deque(maxlen=len(weights))
+
+    def seed(self, p) -> None:
+        self.history.clear()
+        for _ in range(self.history.maxlen or 0):
+            self.history.appendleft(np.asarray(p, dtype=np.float64).copy())
+
+    def push(self, p) -> None:
+        self.history.appendleft(np.asarray(p, dtype=np.float64).copy())
+
+    @property
+    def value(self) -> np.ndarray:
+        pts = np.array(self.history)
+        w = self.weights[: len(pts)]
+        return (w[:, None] * pts).sum(axis=0) / w.sum()
+
+
+@dataclass
+class TrackUpdate:
+    """What one frame did to the track."""
+
+    accepted: bool
+    estimate: np.ndarray
+    measurement: np.ndarray | None = None
+    missed_in_row: int = 0
+    seen_in_row: int = 0
+    candidates: int = 0
+    rejected: int = 0
+    reason: str = ""
+    rejections: list[str] = field(default_factory=list)
+
+
+class ObjectTracker:
+    """Track one object (class ``class_id`` of known ``width``/``height``) in the odom frame.
+
+    ``face_normal_yaw`` (rad, odom frame, pointing into the face) makes it a face
+    (conveyor, slide) whose alpha is the camera-face relative yaw; None makes it a
+    yaw-symmetric workpiece (alpha = ray bearing).
+    """
+
+    def __init__(
+        self,
+        cfg: TrackingConfig,
+        K,
+        class_id: int,
+        width: float,
+        height: float,
+        face_normal_yaw: float | None = None,
+    ):
+        self.cfg = cfg
+        self.K = np.asarray(K, dtype=np.float64)
+        self.class_id = class_id
+        self.width = width
+        self.height = height
+        self.face_normal_yaw = face_normal_yaw
+        self.filter = MovingAverage(cfg.weights)
+        self.expected: np.ndarray | None = None
+        self.missed_in_row = 0
+        self.seen_in_row = 0
+        self.total_seen = 0
+        self.total_rejected = 0
+
+    def start(self, expected_odom) -> None:
+        e = np.asarray(expected_odom, dtype=np.float64)
+        if e.shape != (3,) or not np.all(np.isfinite(e)):
+            raise DetservoError(f"expected position must be 3 finite numbers, got {e.tolist()}")
+        self.expected = e
+        self.filter.seed(e)
+        self.missed_in_row = 0
+        self.seen_in_row = 0
+
+    @property
+    def estimate(self) -> np.ndarray:
+        if self.expected is None:
+            raise DetservoError("tracker not started (call start with the expected position)")
+        return self.filter.value
+
+    def measure(self, det: Detection, T_odom_camera: np.ndarray) -> np.ndarray:
+        """Triangulate one box and map it to the odom frame (raises DetservoError)."""
+        if self.face_normal_yaw is None:
+            alpha, shape = None, "cylinder"
+        else:
+            cam_z = T_odom_camera[:3, 2]  # optical axis in odom
+            cam_yaw = math.atan2(cam_z[1], cam_z[0])
+            alpha, shape = face_alpha(cam_yaw, self.face_normal_yaw), "face"
+        p_cam = triangulate(
+            det.box,
+            self.K,
+            self.width,
+            self.height,
+            method=self.cfg.method,
+            alpha=alpha,
+            shape=shape,
+        )
+        return (T_odom_camera @ np.append(p_cam, 1.0))[:3]
+
+    def update(self, detections, T_odom_camera: np.ndarray) -> TrackUpdate:
+        """Process one frame's detections (any class; others are ignored)."""
+        centre = self.estimate
+        best, best_d = None, math.inf
+        candidates, rejected, why = 0, 0, []
+        T = np.asarray(T_odom_camera, dtype=np.float64)
+        for raw in detections or ():
+            try:
+                det = Detection.coerce(raw)
+            except (TypeError, ValueError, KeyError, IndexError):
+                rejected += 1
+                why.append(f"unreadable detection {raw!r}")
+                continue
+            if det.class_id != self.class_id or not (det.score >= self.cfg.min_score):
+                continue
+            candidates += 1
+            try:
+                p = self.measure(det, T)
+            except DetservoError as exc:
+                rejected += 1
+                why.append(str(exc))
+                continue
+            d = float(np.linalg.norm(p - centre))
+            if d < best_d:
+                best, best_d = p, d
+        self.total_rejected += rejected
+        if best is not None and best_d <= self.cfg.gate_m:
+            self.filter.push(best)
+            self.missed_in_row = 0
+            self.seen_in_row += 1
+            self.total_seen += 1
+            return TrackUpdate(
+                True,
+                self.filter.value,
+                best,
+                0,
+                self.seen_in_row,
+                candidates,
+                rejected,
+                "measured",
+                why,
+            )
+        if self.cfg.on_miss == "expected":
+            self.filter.push(self.expected)
+        self.missed_in_row += 1
+        self.seen_in_row = 0
+        if best is not None:
+            reason = (
+                f"nearest detection {best_d:.3f} m from the estimate (gate {self.cfg.gate_m} m)"
+            )
+        elif candidates:
+            reason = "no usable box of the wanted class"
+        else:
+            reason = "no detection of the wanted class"
+        return TrackUpdate(
+            False, self.filter.value, None, self.missed_in_row, 0, candidates, rejected, reason, why
+        )

@@ -1,0 +1,119 @@
+"""Tracking filter: weights, gate, misses, bad boxes (measurements from the test oracle)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from detservo.errors import DetservoError
+from detservo.servo.kinematics import T_odom_camera
+from detservo.servo.robot import load_robot
+from detservo.servo.tracking import MovingAverage, ObjectTracker
+
+from .servo_loop import cylinder_world, face_world, project_box
+
+ROBOT = load_robot()
+K = ROBOT.camera.K
+POSE = (0.0, 0.0, 0.0)
+GRIP = (0.05, 0.0, 0.03)
+T = T_odom_camera(POSE, GRIP, ROBOT)
+
+
+def box_for(bottom):
+    return project_box(cylinder_world(bottom), T, K, (640, 480))
+
+
+def test_moving_average_hand_computed():
+    f = MovingAverage((0.4, 0.3, 0.15, 0.1, 0.05))
+    f.seed([0.0, 0.0, 0.0])
+    f.push([1.0, 0.0, 0.0])
+    assert f.value[0] == pytest.approx(0.4)
+    f.push([2.0, 0.0, 0.0])
+    assert f.value[0] == pytest.approx(0.4 * 2 + 0.3 * 1)
+    g = MovingAverage((0.5, 0.25))
+    g.push([4.0, 0, 0])
+    assert g.value[0] == pytest.approx(4.0)  # renormalised over the entries present
+    g.push([0.0, 0, 0])
+    assert g.value[0] == pytest.approx(0.25 * 4 / 0.75)
+
+
+def make_tracker(on_miss="skip", method="exact"):
+    cfg = dataclasses.replace(ROBOT.tracking, on_miss=on_miss, method=method)
+    return ObjectTracker(cfg, K, 0, 0.04, 0.025)
+
+
+def test_measurement_in_odom_matches_ground_truth():
+    truth = np.array([0.45, 0.02, 0.895])
+    tr = make_tracker()
+    tr.start(truth + np.array([0.05, -0.03, 0.0]))
+    upd = tr.update([(box_for(truth), 0, 0.9)], T)
+    assert upd.accepted and np.linalg.norm(upd.measurement - truth) < 1e-4
+    for _ in range(5):
+        upd = tr.update([(box_for(truth), 0, 0.9)], T)
+    assert np.linalg.norm(upd.estimate - truth) < 1e-4  # history fully replaced
+
+
+def test_nearest_in_gate_is_taken_and_far_ones_rejected():
+    truth = np.array([0.45, 0.02, 0.895])
+    decoy = truth + np.array([0.0, 0.06, 0.0])
+    tr = make_tracker()
+    tr.start(truth + np.array([0.01, 0.0, 0.0]))
+    upd = tr.update(
+        [(box_for(decoy), 0, 0.9), (box_for(truth), 0, 0.9), (box_for(truth), 1, 0.9)], T
+    )
+    assert upd.accepted and np.linalg.norm(upd.measurement - truth) < 1e-4 and upd.candidates == 2
+    # a gate of 0.4 m: a measurement 0.5 m from the estimate is refused
+    tr3 = make_tracker()
+    tr3.start(truth + np.array([0.0, 0.0, 0.5]))
+    upd = tr3.update([(box_for(truth), 0, 0.9)], T)
+    assert not upd.accepted and "gate" in upd.reason and upd.missed_in_row == 1
+
+
+def test_bad_boxes_are_counted_not_used_and_misses_counted():
+    truth = np.array([0.45, 0.02, 0.895])
+    tr = make_tracker(on_miss="expected")
+    expected = truth + np.array([0.02, 0.0, 0.0])
+    tr.start(expected)
+    bad = [
+        ([np.nan, 1, 2, 3], 0, 0.9),
+        ([10, 10, 5, 20], 0, 0.9),
+        ("junk",),
+        ([0, 0, 1, 1], 0, float("nan")),
+    ]
+    upd = tr.update(bad, T)
+    assert not upd.accepted and upd.rejected == 3 and upd.missed_in_row == 1
+    upd = tr.update([], T)
+    assert upd.missed_in_row == 2 and np.allclose(upd.estimate, expected)
+    tr.update([(box_for(truth), 0, 0.9)], T)
+    upd = tr.update([], T)  # "expected": the miss feeds the expected position
+    assert upd.estimate[0] == pytest.approx(0.3 * truth[0] + 0.7 * expected[0], abs=1e-4)
+    skip = make_tracker(on_miss="skip")
+    skip.start(expected)
+    skip.update([(box_for(truth), 0, 0.9)], T)
+    before = skip.estimate.copy()
+    skip.update([], T)
+    assert np.allclose(skip.estimate, before)
+
+
+def test_face_tracking_uses_machine_relative_yaw():
+    """A conveyor face turned 20 degrees relative to the camera: the face model with the
+    relative yaw recovers its lower-edge centre; tracker shapes follow the normal yaw."""
+    normal_yaw = math.radians(20.0)  # into the face, odom frame (camera looks along +x)
+    lateral = normal_yaw + math.pi / 2
+    centre = np.array([0.40, 0.03, 0.895])
+    box = project_box(face_world(centre, lateral, 0.03, 0.02), T, K, (640, 480))
+    tr = ObjectTracker(ROBOT.tracking, K, 1, 0.03, 0.02, face_normal_yaw=normal_yaw)
+    tr.start(centre + np.array([0.02, 0.0, 0.0]))
+    upd = tr.update([(box, 1, 0.9)], T)
+    assert upd.accepted and np.linalg.norm(upd.measurement - centre) < 1e-6
+
+
+def test_start_checks_expected_position():
+    tr = make_tracker()
+    with pytest.raises(DetservoError):
+        tr.start([np.nan, 0, 0])
+    with pytest.raises(DetservoError):
+        _ = tr.estimate
