@@ -1,1 +1,9 @@
-"""detservo.evaluation (see DESIGN.md)."""
+"""Evaluation: matching, darknet-style and COCO-style AP, F1 (and later IPS, report, plots).
+
+``evaluate(split, predictions, class_names)`` scores COCO-format detections
+against a canonical split; see :mod:`detservo.evaluation.metrics`.
+"""
+
+from detservo.evaluation.metrics import evaluate
+
+__all__ = ["evaluate"]

@@ -1,0 +1,193 @@
+"""The evaluation table from ground truth and detections (COCO results format).
+
+``darknet`` block (the paper's Table 1, ``../shared/reference/detection-metrics.md``):
+per IoU threshold t in {0.5, 0.75}, AP per class with the darknet match rule
+(IoU > t, no fall-back, score > 0.005) and all-point interpolation; mAP over all
+classes (a class without ground truth counts 0); precision, recall, F1 and average
+IoU of the detections with score > 0.25, micro-averaged (TP, FP summed over
+classes, FN = ground truths - TP, avg IoU = sum of TP IoUs / (TP + FP)).
+
+``coco`` block: pycocotools' COCOeval (IoU >= t, fall-back to the best unmatched
+ground truth, 100 detections per image, 101-point interpolation, crowd regions
+ignored, classes without ground truth left out of the mean) at 0.5, 0.75 and the
+mean over 0.50:0.05:0.95.
+
+``conventions`` (optional): VOC 11-point and Ultralytics-style AP from the same
+matcher with their own rules, to show where the numbers differ.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+from collections import defaultdict
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from detservo.datasets.boxes import xywh_to_xyxy
+from detservo.datasets.canonical import Split
+from detservo.evaluation.ap import ap_all_point, ap_ultralytics, ap_voc11
+from detservo.evaluation.matching import (
+    DARKNET,
+    ULTRALYTICS,
+    ClassMatches,
+    MatchRule,
+    match_class,
+    precision_recall,
+)
+
+THRESHOLDS = (0.5, 0.75)
+REPORT_SCORE = 0.25
+
+
+def group_by_class(split: Split, predictions: Sequence[dict], n_classes: int):
+    """Per class: ground-truth boxes per image (crowd left out), and detections per image."""
+    gt = [defaultdict(lambda: np.zeros((0, 4))) for _ in range(n_classes)]
+    for rec in split.images:
+        anns = [a for a in split.annotations_of(rec["id"]) if not a.get("iscrowd", 0)]
+        for c in range(n_classes):
+            boxes = [a["bbox"] for a in anns if a["category_id"] == c]
+            if boxes:
+                gt[c][rec["id"]] = xywh_to_xyxy(boxes)
+    det_boxes = [defaultdict(list) for _ in range(n_classes)]
+    det_scores = [defaultdict(list) for _ in range(n_classes)]
+    for p in predictions:
+        c = int(p["category_id"])
+        if 0 <= c < n_classes:
+            det_boxes[c][p["image_id"]].append(p["bbox"])
+            det_scores[c][p["image_id"]].append(float(p["score"]))
+    dets = []
+    for c in range(n_classes):
+        boxes = {i: xywh_to_xyxy(b) for i, b in det_boxes[c].items()}
+        scores = {i: np.asarray(s, dtype=np.float64) for i, s in det_scores[c].items()}
+        dets.append((boxes, scores))
+    return gt, dets
+
+
+def _match_all(gt, dets, t: float, rule: MatchRule) -> list[ClassMatches]:
+    return [match_class(d[0], d[1], dict(g), t, rule) for g, d in zip(gt, dets, strict=True)]
+
+
+def micro_prf(matches: list[ClassMatches], score: float) -> dict[str, float]:
+    """Micro-averaged P, R, F1, avg IoU of the detections with score > ``score``."""
+    tp = fp = 0
+    iou_sum = 0.0
+    n_gt = sum(m.n_gt for m in matches)
+    for m in matches:
+        keep = m.scores > score
+        tp += int(m.tp[keep].sum())
+        fp += int((~m.tp[keep]).sum())
+        iou_sum += float(m.iou[keep & m.tp].sum())
+    precision = tp / (tp + fp) if tp + fp else 0.0
+    recall = tp / n_gt if n_gt else 0.0
+    f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0
+    avg_iou = iou_sum / (tp + fp) if tp + fp else 0.0
+    return {
+        "precision": precision,
+        "recall": recall,
+        "f1": f1,
+        "avg_iou": avg_iou,
+        "tp": tp,
+        "fp": fp,
+        "fn": n_gt - tp,
+    }
+
+
+def best_f1_threshold(matches: list[ClassMatches]) -> tuple[float, dict[str, float]]:
+    """The score threshold s maximising micro F1 of the detections with score >= s."""
+    scores = np.unique(np.concatenate([m.scores for m in matches])) if matches else np.zeros(0)
+    best = (float("nan"), micro_prf(matches, np.inf))
+    for s in scores:
+        prf = micro_prf(matches, np.nextafter(s, -np.inf))
+        if prf["f1"] > best[1]["f1"]:
+            best = (float(s), prf)
+    return best
+
+
+def darknet_block(gt, dets, names: list[str]) -> dict[str, Any]:
+    out = {}
+    for t in THRESHOLDS:
+        matches = _match_all(gt, dets, t, DARKNET)
+        ap = {
+            name: ap_all_point(*precision_recall(m)) for name, m in zip(names, matches, strict=True)
+        }
+        prf = micro_prf(matches, REPORT_SCORE)
+        best_s, best = best_f1_threshold(matches)
+        out[str(t)] = {
+            "ap": ap,
+            "map": float(np.mean(list(ap.values()))),
+            **{k: prf[k] for k in ("precision", "recall", "f1", "avg_iou")},
+            "counts": {k: prf[k] for k in ("tp", "fp", "fn")},
+            "best_f1": {"score": best_s, **{k: best[k] for k in ("precision", "recall", "f1")}},
+        }
+    return out
+
+
+def conventions_block(gt, dets, names: list[str]) -> dict[str, Any]:
+    """VOC 11-point (darknet matches) and Ultralytics (IoU >= t, fall-back) AP per class."""
+    out: dict[str, Any] = {}
+    for t in THRESHOLDS:
+        dk = _match_all(gt, dets, t, DARKNET)
+        ul = _match_all(gt, dets, t, ULTRALYTICS)
+        voc = {n: ap_voc11(*precision_recall(m)) for n, m in zip(names, dk, strict=True)}
+        ult = {n: ap_ultralytics(*precision_recall(m)) for n, m in zip(names, ul, strict=True)}
+        with_gt = [n for n, m in zip(names, ul, strict=True) if m.n_gt]
+        out[str(t)] = {
+            "voc11": {"ap": voc, "map": float(np.mean(list(voc.values())))},
+            "ultralytics": {
+                "ap": ult,
+                "map": float(np.mean([ult[n] for n in with_gt])) if with_gt else 0.0,
+            },
+        }
+    return out
+
+
+def coco_block(split: Split, predictions: Sequence[dict], names: list[str]) -> dict[str, Any]:
+    """pycocotools COCOeval: AP per class at 0.5, 0.75 and 0.5:0.95, and their means."""
+    from pycocotools.coco import COCO
+    from pycocotools.cocoeval import COCOeval
+
+    gt = COCO()
+    gt.dataset = {k: v for k, v in split.to_coco().items() if k != "info"}
+    with contextlib.redirect_stdout(io.StringIO()):
+        gt.createIndex()
+        dt = gt.loadRes([dict(p) for p in predictions]) if predictions else None
+    blocks: dict[str, Any] = {k: {"ap": {}, "map": 0.0} for k in ("0.5", "0.75", "0.5:0.95")}
+    if dt is None:
+        return blocks
+    ev = COCOeval(gt, dt, "bbox")
+    with contextlib.redirect_stdout(io.StringIO()):
+        ev.evaluate()
+        ev.accumulate()
+    precision = ev.eval["precision"]  # [T, R, K, A, M]
+    iou_thr = ev.params.iouThrs
+    cat_ids = ev.params.catIds
+    for key, sel in (
+        ("0.5", np.isclose(iou_thr, 0.5)),
+        ("0.75", np.isclose(iou_thr, 0.75)),
+        ("0.5:0.95", np.ones_like(iou_thr, bool)),
+    ):
+        ap = {}
+        for k, cid in enumerate(cat_ids):
+            p = precision[sel, :, k, 0, -1]
+            valid = p[p > -1]
+            if valid.size:
+                ap[names[cid]] = float(valid.mean())
+        blocks[key] = {"ap": ap, "map": float(np.mean(list(ap.values()))) if ap else 0.0}
+    return blocks
+
+
+def evaluate(
+    split: Split, predictions: Sequence[dict], names: list[str], conventions: bool = False
+) -> dict[str, Any]:
+    """The ``darknet`` and ``coco`` blocks of the eval JSON (and ``conventions`` if asked)."""
+    gt, dets = group_by_class(split, predictions, len(names))
+    result = {
+        "darknet": darknet_block(gt, dets, names),
+        "coco": coco_block(split, predictions, names),
+    }
+    if conventions:
+        result["conventions"] = conventions_block(gt, dets, names)
+    return result

@@ -1,0 +1,132 @@
+"""AP conventions: hand-computed cases and parity with pycocotools."""
+
+import numpy as np
+import pytest
+
+from detservo.datasets.canonical import Split
+from detservo.evaluation.ap import ap_all_point, ap_coco101, ap_voc11
+from detservo.evaluation.matching import COCO, DARKNET, match_class, precision_recall
+from detservo.evaluation.metrics import coco_block, evaluate, group_by_class
+
+
+def make_split(gt_per_image, n_classes=2, size=(100, 100)):
+    images, anns = [], []
+    for i, boxes in enumerate(gt_per_image, start=1):
+        images.append({"id": i, "file_name": f"{i}.png", "width": size[0], "height": size[1]})
+        for c, (x0, y0, x1, y1) in boxes:
+            anns.append(
+                {
+                    "id": len(anns) + 1,
+                    "image_id": i,
+                    "category_id": c,
+                    "bbox": [x0, y0, x1 - x0, y1 - y0],
+                    "area": (x1 - x0) * (y1 - y0),
+                    "iscrowd": 0,
+                }
+            )
+    cats = [{"id": c, "name": f"c{c}"} for c in range(n_classes)]
+    return Split("test", None, {"images": images, "annotations": anns, "categories": cats})
+
+
+def det(image_id, c, box, score):
+    x0, y0, x1, y1 = box
+    return {
+        "image_id": image_id,
+        "category_id": c,
+        "bbox": [x0, y0, x1 - x0, y1 - y0],
+        "score": score,
+    }
+
+
+def test_hand_computed_darknet_case():
+    # image 1: two class-0 objects; image 2: one class-0 object
+    split = make_split([[(0, (0, 0, 10, 10)), (0, (50, 50, 60, 60))], [(0, (20, 20, 40, 40))]])
+    preds = [
+        det(1, 0, (0, 0, 10, 10), 0.9),  # TP (IoU 1)
+        det(1, 0, (0, 0, 10, 10), 0.8),  # duplicate: FP (no fall-back to the other object)
+        det(2, 0, (20, 20, 40, 38), 0.7),  # TP at 0.5 (IoU 0.9), FP at 0.95
+        det(1, 0, (70, 70, 80, 80), 0.3),  # FP
+        det(1, 0, (50, 50, 60, 60), 0.2),  # TP
+    ]
+    result = evaluate(split, preds, ["c0", "c1"])
+    dk = result["darknet"]["0.5"]
+    # precision 1, 1/2, 2/3, 2/4, 3/5 at recall 1/3, 1/3, 2/3, 2/3, 1
+    # envelope: 1, 2/3, 2/3, 3/5, 3/5 -> AP = 1/3 * 1 + 1/3 * 2/3 + 1/3 * 3/5
+    assert dk["ap"]["c0"] == pytest.approx(1 / 3 + 2 / 9 + 1 / 5)
+    assert dk["ap"]["c1"] == 0.0  # no ground truth: counts 0 in the darknet mean
+    assert dk["map"] == pytest.approx((1 / 3 + 2 / 9 + 1 / 5) / 2)
+    # score > 0.25: 4 detections, TP 2, FP 2, FN 1
+    assert dk["precision"] == pytest.approx(0.5) and dk["recall"] == pytest.approx(2 / 3)
+    assert dk["f1"] == pytest.approx(2 * 0.5 * (2 / 3) / (0.5 + 2 / 3))
+    assert dk["avg_iou"] == pytest.approx((1.0 + 0.9) / 4)
+    # keeping all five (score >= 0.2: P 3/5, R 1) beats every higher threshold
+    assert dk["best_f1"]["score"] == pytest.approx(0.2)
+    assert dk["best_f1"]["f1"] == pytest.approx(0.75)
+
+
+def test_strict_threshold_and_no_fallback_differ_from_coco():
+    gt = {1: np.array([[0, 0, 10, 10], [0, 0, 10, 20]], float)}
+    dets = {1: np.array([[0, 0, 10, 10], [0, 0, 10, 10]], float)}
+    scores = {1: np.array([0.9, 0.8])}
+    dk = match_class(dets, scores, gt, 0.5, DARKNET)
+    co = match_class(dets, scores, gt, 0.5, COCO)
+    assert dk.tp.tolist() == [True, False]  # best GT taken -> FP
+    assert co.tp.tolist() == [True, True]  # falls back to the IoU-0.5 GT (>= 0.5)
+    gt2 = {1: np.array([[0, 0, 10, 20]], float)}
+    assert match_class({1: dets[1][:1]}, {1: scores[1][:1]}, gt2, 0.5, DARKNET).tp.tolist() == [
+        False
+    ]  # IoU exactly 0.5
+
+
+def test_ap_interpolations_hand_computed():
+    p = np.array([1.0, 0.5, 2 / 3])
+    r = np.array([0.5, 0.5, 1.0])
+    assert ap_all_point(p, r) == pytest.approx(0.5 * 1 + 0.5 * 2 / 3)
+    assert ap_voc11(p, r) == pytest.approx((6 * 1 + 5 * 2 / 3) / 11)
+    assert ap_coco101(p, r) == pytest.approx((51 * 1 + 50 * 2 / 3) / 101)
+
+
+def random_case(seed, n_images=30, n_classes=3):
+    rng = np.random.default_rng(seed)
+    gts, preds = [], []
+    for i in range(1, n_images + 1):
+        boxes = []
+        for _ in range(rng.integers(0, 5)):
+            x0, y0 = rng.uniform(0, 150, 2)
+            w, h = rng.uniform(8, 50, 2)
+            boxes.append((int(rng.integers(0, n_classes)), (x0, y0, x0 + w, y0 + h)))
+        gts.append(boxes)
+        for c, (x0, y0, x1, y1) in boxes:
+            for _ in range(rng.integers(0, 3)):
+                j = rng.normal(0, 4, 4)
+                box = (
+                    x0 + j[0],
+                    y0 + j[1],
+                    max(x1 + j[2], x0 + j[0] + 1),
+                    max(y1 + j[3], y0 + j[1] + 1),
+                )
+                preds.append(det(i, c, box, float(rng.uniform(0.01, 1))))
+        for _ in range(rng.integers(0, 3)):
+            x0, y0 = rng.uniform(0, 150, 2)
+            preds.append(
+                det(
+                    i,
+                    int(rng.integers(0, n_classes)),
+                    (x0, y0, x0 + 30, y0 + 20),
+                    float(rng.uniform(0.01, 1)),
+                )
+            )
+    return make_split(gts, n_classes, (200, 200)), preds
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_coco_rule_matches_pycocotools(seed):
+    split, preds = random_case(seed)
+    names = ["c0", "c1", "c2"]
+    reference = coco_block(split, preds, names)
+    gt, dets = group_by_class(split, preds, 3)
+    for t in ("0.5", "0.75"):
+        for c, name in enumerate(names):
+            m = match_class(dets[c][0], dets[c][1], dict(gt[c]), float(t), COCO)
+            ours = ap_coco101(*precision_recall(m))
+            assert ours == pytest.approx(reference[t]["ap"][name], abs=1e-9), (t, name)
