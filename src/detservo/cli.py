@@ -283,7 +283,9 @@ def data_preview(
 
 @data_app.command("augment")
 def data_augment(
-    dataset: Annotated[Path, typer.Argument(help="Canonical dataset folder (needs a train split).")],
+    dataset: Annotated[
+        Path, typer.Argument(help="Canonical dataset folder (needs a train split).")
+    ],
     recipe: Annotated[Path, typer.Option(help="Augmentation recipe (training/augment-*.yaml).")],
     out: Annotated[Path, typer.Option("--out", "-o", help="New dataset folder to write.")],
     copies: Annotated[int, typer.Option(help="Augmented copies per training image.")] = 4,
@@ -301,6 +303,75 @@ def data_augment(
 
     counts = augment_dataset(dataset, recipe, out, copies=copies, seed=seed, overwrite=overwrite)
     typer.echo(f"wrote {out}: " + ", ".join(f"{k}: {v} images" for k, v in counts.items()))
+
+
+@app.command("eval")
+def eval_cmd(
+    data: Annotated[Path, typer.Option("--data", help="Canonical dataset with the ground truth.")],
+    predictions: Annotated[
+        Path, typer.Option("--predictions", help="Detections in COCO results format (JSON list).")
+    ],
+    split: Annotated[str, typer.Option(help="Split to score against.")] = "test",
+    out: Annotated[Path | None, typer.Option(help="Folder for metrics.json.")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print metrics as JSON.")] = False,
+    conventions: Annotated[
+        str,
+        typer.Option(help="'default' (darknet + COCO) or 'all' (adds VOC-11 and Ultralytics AP)."),
+    ] = "default",
+):
+    """Score detections: AP per class at IoU 0.5 / 0.75, mAP, P/R/F1, darknet and COCO style.
+
+    Example: detservo eval --predictions dets.json --data datasets/mine --split test --out runs/eval
+    """
+    import json
+
+    from rich.table import Table
+
+    from detservo.datasets.canonical import load
+    from detservo.evaluation.metrics import evaluate
+    from detservo.evaluation.predictions import load_predictions
+    from detservo.progress import console
+
+    if conventions not in ("default", "all"):
+        raise DetservoError(f"--conventions must be 'default' or 'all', not '{conventions}'")
+    ds = load(data)
+    names = ds.class_names
+    preds = load_predictions(predictions, ds[split], len(names))
+    metrics = evaluate(ds[split], preds, names, conventions=conventions == "all")
+    result = {"models": [{"name": predictions.name, "ips": None, "threads": None, **metrics}]}
+    if json_out:
+        typer.echo(json.dumps(result, indent=2))
+    else:
+        table = Table(title=f"{predictions.name} on {data} [{split}] (darknet style first)")
+        for col in ("style", "min IoU", "F1", *[f"AP {n}" for n in names], "mAP"):
+            table.add_column(col, justify="right")
+        for t, b in metrics["darknet"].items():
+            table.add_row(
+                "darknet",
+                t,
+                f"{b['f1']:.3f}",
+                *[f"{b['ap'][n]:.4f}" for n in names],
+                f"{b['map']:.4f}",
+            )
+        for t, b in metrics["coco"].items():
+            table.add_row(
+                "coco",
+                t,
+                "",
+                *[f"{b['ap'][n]:.4f}" if n in b["ap"] else "-" for n in names],
+                f"{b['map']:.4f}",
+            )
+        for t, b in metrics.get("conventions", {}).items():
+            for style, c in b.items():
+                table.add_row(
+                    style, t, "", *[f"{c['ap'][n]:.4f}" for n in names], f"{c['map']:.4f}"
+                )
+        console.print(table)
+        b = metrics["darknet"]["0.5"]
+        typer.echo(
+            f"at score > 0.25 (IoU 0.5): P {b['precision']:.3f} R {b['recall']:.3f} F1 {b['f1']:.3f} avg IoU {b['avg_iou']:.3f}; best F1 {b['best_f1']['f1']:.3f} at score >= {b['best_f1']['score']:.3f}"
+        )
+    _write_json(out / "metrics.json" if out else None, result)
 
 
 @app.command("perf")

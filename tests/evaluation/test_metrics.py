@@ -130,3 +130,51 @@ def test_coco_rule_matches_pycocotools(seed):
             m = match_class(dets[c][0], dets[c][1], dict(gt[c]), float(t), COCO)
             ours = ap_coco101(*precision_recall(m))
             assert ours == pytest.approx(reference[t]["ap"][name], abs=1e-9), (t, name)
+
+
+def test_eval_cli_scores_perfect_predictions(canonical, cli, tmp_path):
+    import json
+
+    from detservo.datasets import load
+
+    split = load(canonical)["val"]
+    preds = [
+        {
+            "image_id": a["image_id"],
+            "category_id": a["category_id"],
+            "bbox": a["bbox"],
+            "score": 0.9,
+        }
+        for a in split.annotations
+    ]
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(preds))
+    r = cli(
+        "eval",
+        "--predictions",
+        path,
+        "--data",
+        canonical,
+        "--split",
+        "val",
+        "--json",
+        "--out",
+        tmp_path / "ev",
+    )
+    assert r.code == 0, r.err
+    m = json.loads(r.out)["models"][0]
+    present = {
+        n
+        for n, c in zip(load(canonical).class_names, range(3), strict=True)
+        if any(a["category_id"] == c for a in split.annotations)
+    }
+    for n in present:
+        assert m["darknet"]["0.5"]["ap"][n] == pytest.approx(1.0)
+        assert m["coco"]["0.5:0.95"]["ap"][n] == pytest.approx(1.0)
+    assert (tmp_path / "ev" / "metrics.json").exists()
+    preds[0]["image_id"] = 424242
+    path.write_text(json.dumps(preds))
+    r = cli("eval", "--predictions", path, "--data", canonical, "--split", "val")
+    assert r.code == 1 and r.error_lines == [
+        f"error: {path}: [0]: image_id 424242 is not an image of split 'val'"
+    ]
