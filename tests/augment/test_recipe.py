@@ -111,3 +111,11 @@ def test_transforms_get_independent_streams():
     pipeline = build_pipeline({"rotate90": {}, "hide_and_seek": {"fill": [0, 0, 0]}}, seed=0)
     draws = [t.py_random.random() for t in pipeline.transforms]
     assert draws[0] != draws[1]
+
+
+def test_perf_rows_are_registered_and_run():
+    from detservo import perf
+
+    rows = perf.run(["augment"], quick=True)
+    assert [r.name for r in rows] == ["augment paper recipe", "augment synth recipe"]
+    assert all(r.value > 0 and r.unit == "images/s" and r.threads == 1 for r in rows)

@@ -18,6 +18,11 @@ from collections.abc import Sequence
 from typing import Any
 
 import albumentations as A
+import cv2
+import numpy as np
+
+# cv2.rotate codes for k = 1, 2, 3 counter-clockwise quarter turns.
+_CV2_ROTATION = {1: cv2.ROTATE_90_COUNTERCLOCKWISE, 2: cv2.ROTATE_180, 3: cv2.ROTATE_90_CLOCKWISE}
 
 
 class QuarterTurn(A.RandomRotate90):
@@ -41,6 +46,19 @@ class QuarterTurn(A.RandomRotate90):
         if self.cycle_index is not None:
             return {"factor": self.quarter_turns[self.cycle_index % len(self.quarter_turns)]}
         return {"factor": self.quarter_turns[self.py_random.randrange(len(self.quarter_turns))]}
+
+    def apply(self, img: np.ndarray, factor: int, **params: Any) -> np.ndarray:
+        """``np.rot90(img, factor)``, through cv2.rotate (a contiguous result, ~10x faster
+        than copying np.rot90's strided view) where OpenCV handles the array."""
+        if factor == 0:
+            return img
+        if (
+            img.dtype in (np.uint8, np.float32)
+            and img.ndim in (2, 3)
+            and (img.ndim == 2 or img.shape[2] <= 4)
+        ):
+            return cv2.rotate(img, _CV2_ROTATION[factor])
+        return np.ascontiguousarray(np.rot90(img, factor))
 
     def should_apply(self, force_apply: bool = False) -> bool:
         # A cycled copy always gets its prescribed turn.

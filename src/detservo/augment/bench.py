@@ -1,0 +1,82 @@
+"""Augmentation benchmarks: augmented images/s on one core for the shipped recipes.
+
+Images are 640 x 480 RGB held in memory (decoding is the dataset stage's row), five
+boxes each; OpenCV is pinned to one thread and the work is single-threaded, so the
+process CPU time is the time on one core: the row's value is images per CPU-second
+(robust to other load on a shared machine); the detail adds the wall-clock rate from
+:func:`detservo.perf.median_time`. Training must never wait for augmentation: the
+target is at least 5x the training step's images/s.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from detservo.augment.pipeline import augment_sample, build_pipeline
+from detservo.perf import PerfRow, median_time
+
+RECIPES = Path(__file__).resolve().parents[3] / "training"
+# No training benchmark exists yet; the task brief quotes SSDlite-320 fine-tuning on a
+# CPU at about 8-11 images/s. Replace by the training stage's row once it is measured.
+TRAINING_IMAGES_PER_S = (8.0, 11.0)
+
+
+def _images(n: int, seed: int = 0) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        image = cv2.resize(rng.integers(0, 256, (30, 40, 3), dtype=np.uint8), (640, 480))
+        x0 = rng.uniform(0, 560, 5)
+        y0 = rng.uniform(0, 400, 5)
+        boxes = np.stack([x0, y0, x0 + rng.uniform(20, 80, 5), y0 + rng.uniform(20, 80, 5)], axis=1)
+        out.append((image, boxes, rng.integers(0, 3, 5)))
+    return out
+
+
+def median_cpu_time(fn: Callable[[], object], repeats: int = 5, warmup: int = 1) -> float:
+    """Median process CPU time (s) of ``fn()`` over ``repeats`` runs after ``warmup`` runs."""
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.process_time()
+        fn()
+        times.append(time.process_time() - t0)
+    return statistics.median(times)
+
+
+def run(quick: bool = False) -> list[PerfRow]:
+    n = 16 if quick else 64
+    repeats = 1 if quick else 5
+    images = _images(n)
+    threads_before = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    rows = []
+    try:
+        for name in ("paper", "synth"):
+            path = RECIPES / f"augment-{name}.yaml"
+            pipeline = build_pipeline(path, seed=0, mean_rgb=(124.0, 116.0, 104.0))
+
+            def once(pipeline=pipeline):
+                for image, boxes, labels in images:
+                    augment_sample(pipeline, image, boxes, labels)
+
+            rate = n / median_cpu_time(once, repeats=repeats, warmup=1)
+            wall_rate = n / median_time(once, repeats=repeats, warmup=0)
+            lo, hi = TRAINING_IMAGES_PER_S
+            detail = (
+                f"{path.name}, {n} images 640x480 in memory, 5 boxes; images per CPU-second, "
+                f"median of {repeats} (wall clock: {wall_rate:.0f} images/s); "
+                f"{rate / hi:.0f}-{rate / lo:.0f}x the ~{lo:.0f}-{hi:.0f} images/s of SSDlite-320 "
+                "CPU training (task brief figure, not measured here; target >= 5x)"
+            )
+            rows.append(PerfRow("augment", f"augment {name} recipe", rate, "images/s", 1, detail))
+    finally:
+        cv2.setNumThreads(threads_before)
+    return rows
