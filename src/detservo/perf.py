@@ -18,6 +18,7 @@ from dataclasses import asdict, dataclass
 
 BENCH_MODULES: dict[str, str] = {
     "datasets": "detservo.datasets.bench",
+    "augment": "detservo.augment.bench",
 }
 
 
