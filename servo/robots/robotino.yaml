@@ -54,7 +54,7 @@ gripper:                      # section 9
   y: {steps_per_m: 200000.0, travel_min: -0.0375, travel_max: 0.0375}
   z: {steps_per_m: 266700.0, travel_min: 0.0, travel_max: 0.057}
   origin_in_base: [0.183, 0.0, 0.893]   # m, end effector at axes (0, 0, 0) (section 7 default)
-  carriage_from_end_effector: [-0.20, 0.0, 0.0]  # m, detservo choice: puts the camera 0.13 m behind the fingers
+  carriage_from_end_effector: [-0.25, 0.0, 0.0]  # m, detservo choice: puts the camera 0.18 m behind the fingers, so the belt end stays in view at a put
   home: [0.0, 0.0, 0.03]      # m, detservo choice
   resend_moving: [0.010, 0.001, 0.0015]  # m, re-send threshold while moving
   resend_idle: [0.005, 0.001, 0.001]     # m, re-send threshold while idle

@@ -19,6 +19,8 @@ from detservo.servo.kinematics import T_odom_camera
 
 
 def project_box(points_odom, T_odom_cam, K, size):
+    if len(points_odom) == 0:
+        return None
     T_cam_odom = np.linalg.inv(T_odom_cam)
     P = (T_cam_odom @ np.c_[points_odom, np.ones(len(points_odom))].T).T[:, :3]
     if np.any(P[:, 2] <= 0.02):
@@ -68,14 +70,23 @@ class Oracle:
 
 
 def run_loop(
-    servo: VisualServo, oracle: Oracle, start_pose, t_max=60.0, dt=1 / 15, slip=0.0, seed=0
+    servo: VisualServo,
+    oracle: Oracle,
+    start_pose,
+    t_max=60.0,
+    dt=1 / 15,
+    slip=0.0,
+    seed=0,
+    record=False,
 ):
-    """Drive the servo to the end. Navigation stand-in: in Search, jump towards the goal at
-    0.5 m/s along a straight line. Returns (outputs, final pose, gripper)."""
+    """Drive the servo to the end. Navigation stand-in: in Search, move towards the goal at
+    0.5 m/s along a straight line. Returns (outputs, final pose, gripper), or with
+    ``record`` (outputs, [(pose, gripper position) per cycle])."""
     rng = np.random.default_rng(seed)
     pose = np.array(start_pose, dtype=float)
     grip = GripperAxes(servo.robot.gripper, t=0.0)
     outs = []
+    states = []
     t = 0.0
     while t < t_max:
         g = grip.position
@@ -83,6 +94,7 @@ def run_loop(
         dets = oracle(T)
         out = servo.step(t, tuple(pose), g, detections=dets)
         outs.append(out)
+        states.append((pose.copy(), g.copy()))
         if out.finished:
             break
         if out.gripper_send and out.gripper_target is not None:
@@ -99,7 +111,21 @@ def run_loop(
             pose = pose + dt * np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
         t += dt
         grip.advance(t)
+    if record:
+        return outs, states
     return outs, pose, grip
 
 
 __all__ = ["Oracle", "cylinder_world", "face_world", "project_box", "run_loop", "to_matrix3d"]
+
+
+def box_corners_world(T_odom_machine, x_range, y_range, z_range):
+    """The 8 corners (odom) of an axis-aligned box given in the machine frame."""
+    mx, my, myaw = T_odom_machine
+    c, s = math.cos(myaw), math.sin(myaw)
+    pts = []
+    for x in x_range:
+        for y in y_range:
+            for z in z_range:
+                pts.append((mx + c * x - s * y, my + s * x + c * y, z))
+    return np.array(pts)

@@ -45,7 +45,7 @@ def test_expected_positions_for_rotated_machine():
     M = (-2.518, 3.518, -2.356)  # C-CS1 in the paper's layout
     c, s = math.cos(M[2]), math.sin(M[2])
     p_out, n_out = expected_position(Task.parse("pick:C-CS1:output"), M, GEO)
-    assert np.allclose(p_out, [M[0] - 0.175 * c, M[1] - 0.175 * s, 0.895])
+    assert np.allclose(p_out, [M[0] - 0.14 * c, M[1] - 0.14 * s, 0.90])  # workpiece inset 0.035
     assert n_out == pytest.approx(M[2])
     p_in, n_in = expected_position(Task.parse("put:C-CS1:input"), M, GEO)
     assert np.allclose(p_in[:2], [M[0] + 0.175 * c, M[1] + 0.175 * s])
@@ -83,10 +83,14 @@ def test_gripper_and_base_targets():
 
 def test_search_pose_faces_the_interface_at_search_distance():
     M = (-4.525, 2.5, -1.571)
-    for place, action in (("input", "put"), ("output", "pick"), ("slide", "put")):
+    for place, action, x in (
+        ("input", "put", 0.175),
+        ("output", "pick", 0.14),
+        ("slide", "put", 0.26),
+    ):
         task = Task(action, "C-RS1", place)
         s = search_pose(task, M, GEO, OFF)
         p, n = expected_position(task, M, GEO)
         rel = relative(s, (p[0], p[1], 0.0))
-        assert rel[0] == pytest.approx(0.665 - 0.175) and rel[1] == pytest.approx(0.0, abs=1e-9)
+        assert rel[0] == pytest.approx(0.665 - x) and rel[1] == pytest.approx(0.0, abs=1e-9)
         assert math.cos(s[2] - n) == pytest.approx(1.0)

@@ -37,7 +37,7 @@ from detservo.servo.kinematics import (
     T_odom_camera,
     clamp_travel,
     gripper_axes_for,
-    in_travel,
+    in_reach_xy,
     point_in_base,
 )
 from detservo.servo.robot import RobotConfig, load_robot
@@ -154,8 +154,11 @@ class VisualServo:
             raise DetservoError(f"machine pose must be 3 finite numbers (x, y, yaw), got {m}")
         self.T_odom_machine: Pose2 = m  # type: ignore[assignment]
         cid, w, h = self._class(self.task.target_kind)
-        self.expected, self.normal_yaw = expected_position(self.task, m, self.geometry)
+        support, self.normal_yaw = expected_position(self.task, m, self.geometry)
         face = None if self.task.target_kind == "workpiece" else self.normal_yaw
+        # tracked point -> support point: a face's box has its lower edge h below the support
+        self._to_support = np.array([0.0, 0.0, 0.0 if face is None else h])
+        self.expected = support - self._to_support
         self.tracker = ObjectTracker(self.robot.tracking, self.robot.camera.K, cid, w, h, face)
         self.tracker.start(self.expected)
         self.search_goal = search_pose(self.task, m, self.geometry, self.robot.targets)
@@ -219,7 +222,8 @@ class VisualServo:
             upd = self.tracker.update(
                 detections or [], T_odom_camera(T_odom_base, grip, self.robot)
             )
-        g_odom = gripper_target(upd.estimate, self.task, self.normal_yaw, self.robot.targets)
+        support = upd.estimate + self._to_support
+        g_odom = gripper_target(support, self.task, self.normal_yaw, self.robot.targets)
         b_target = base_target(g_odom, self.normal_yaw, self.robot.targets)
         g_axes = gripper_axes_for(point_in_base(T_odom_base, g_odom), self.robot)
 
@@ -235,7 +239,8 @@ class VisualServo:
             and abs(d[2]) <= sc.search_pose_tolerance_rad
         )
         tol = np.asarray(self.robot.gripper.aligned_tolerance)
-        aligned = bool(np.all(np.abs(grip - g_axes) < tol))
+        # z beyond travel is clamped (the base cannot fix it): aligned to the clamped target
+        aligned = bool(np.all(np.abs(grip - clamp_travel(g_axes, self.robot)) < tol))
         return Observation(
             t=t,
             seen_in_row=upd.seen_in_row,
@@ -245,7 +250,7 @@ class VisualServo:
             nav_failed=nav_status == "failed",
             base_at_target=base_at_target(base_pose_error(T_odom_base, b_target), self.robot.base),
             gripper_aligned=aligned,
-            gripper_in_reach=in_travel(g_axes, self.robot),
+            gripper_in_reach=in_reach_xy(g_axes, self.robot),
             step_done=self._step_done(t, T_odom_base, grip),
         )
 

@@ -68,6 +68,16 @@ def in_travel(g, robot: RobotConfig, margin: float = 0.0) -> bool:
     return bool(np.all(np.isfinite(g)) and np.all(g >= lo) and np.all(g <= hi))
 
 
+def in_reach_xy(g, robot: RobotConfig, eps: float = 1e-6) -> bool:
+    """Whether the x and y axes can reach ``g`` (within travel, ``eps`` m slack).
+
+    Only x and y decide "out of reach": moving the base can fix those, not z, which is
+    clamped to its travel instead."""
+    g = np.asarray(g, dtype=np.float64)
+    lo, hi = robot.gripper.travel_min()[:2] - eps, robot.gripper.travel_max()[:2] + eps
+    return bool(np.all(np.isfinite(g)) and np.all(g[:2] >= lo) and np.all(g[:2] <= hi))
+
+
 def clamp_travel(g, robot: RobotConfig) -> np.ndarray:
     return np.clip(
         np.asarray(g, dtype=np.float64), robot.gripper.travel_min(), robot.gripper.travel_max()

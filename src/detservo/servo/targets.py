@@ -1,19 +1,26 @@
 """Tasks, machine interfaces and the target poses of base and gripper.
 
-Machine frame (reference doc section 1): origin at the belt centre, x along the belt from
-the output to the input, z up. The input face is at ``+x``, the output face at ``-x``:
+Machine frame (reference doc section 1, as in :mod:`detservo.scene.world`): origin below
+the belt centre, x along the belt from the output face (-x) to the input face (+x), z up.
+Each task has a *support point*, the spot on the supporting surface where the target
+is (defaults of :class:`MachineGeometry`, matching the scene's world):
 
-    input belt end  (+L, 0, h_belt),   output belt end (-L, 0, h_belt),   L = 0.175 m,
-    shelf slot k    (+L, o_k, h_shelf) (cap station, input face),
-    slide           (+L, o_slide, h_slide) (ring station, input face).
+    workpiece on the belt   (+/-(L - inset), 0, h_belt)      L = 0.175 m, inset 0.035 m
+    belt end (conveyor)     (+/-L, 0, h_belt)                the top front edge of the belt
+    shelf slot k            (x_shelf, o_k, h_shelf)          cap station, input face
+    slide front             (x_slide, o_slide, h_slide)      ring station, input face
+
+The tracker estimates what :func:`~detservo.geometry.triangulate` returns: a workpiece's
+bottom centre (its support point) and the middle of the lower edge of a face's box (the
+conveyor and slide labels are ``h`` = 0.02 m thick, so their support point is ``h`` above).
 
 The robot approaches a face along its inward normal ``n`` (``machine_yaw + pi`` for the
-input face, ``machine_yaw`` for the output face). With ``p`` the tracked position (odom):
+input face, ``machine_yaw`` for the output face). With ``p`` the support point (odom):
 
     gripper target   g = p + (0, 0, dz) + d_in n          (dz, d_in from the task; d_in only for puts)
     base target      (g_xy - base_offset n, yaw(n))       (facing the face)
     search pose      (c + o m + search_distance (-n), yaw(n)), c the machine centre,
-                     m the face's lateral axis, o the interface's lateral offset.
+                     m the face's lateral axis, o the support point's lateral offset.
 
 The search pose is laterally aligned with the interface (detservo's choice: the doc's
 pose on the machine centre line would put the slide, 0.28 m off centre, out of view).
@@ -37,16 +44,20 @@ PLACES = ("input", "output", "shelf-left", "shelf-middle", "shelf-right", "slide
 
 @dataclass(frozen=True)
 class MachineGeometry:
-    """Interface geometry of an MPS in its own frame (m); defaults: reference doc section 1.
+    """Support points of an MPS in its own frame (m); defaults as in
+    :mod:`detservo.scene.world` (the robot config of the reference doc has belt 0.895 m).
     Shelf slots are named as seen by the robot facing the input face (machine -y is on
     its left)."""
 
     belt_half_length: float = 0.175
-    belt_height: float = 0.895
+    belt_height: float = 0.90
+    belt_workpiece_inset: float = 0.035
+    shelf_x: float = 0.16
     shelf_height: float = 0.89
     shelf_offsets: dict[str, float] = field(
         default_factory=lambda: {"left": -0.30, "middle": -0.20, "right": -0.10}
     )
+    slide_x: float = 0.26
     slide_offset: float = -0.28
     slide_height: float = 0.91
     footprint: tuple[float, float] = (0.35, 0.70)  # m, along machine x and y
@@ -91,28 +102,28 @@ class Task:
 
 
 def interface_in_machine(task: Task, geo: MachineGeometry) -> tuple[np.ndarray, float]:
-    """The interface point ``(x, y, z)`` in the machine frame and the yaw (machine frame)
+    """The support point ``(x, y, z)`` in the machine frame and the yaw (machine frame)
     of the face's inward normal."""
     L = geo.belt_half_length
-    if task.place == "input":
-        return np.array([L, 0.0, geo.belt_height]), math.pi
-    if task.place == "output":
-        return np.array([-L, 0.0, geo.belt_height]), 0.0
+    if task.place in ("input", "output"):
+        side = 1.0 if task.place == "input" else -1.0
+        x = side * (L - geo.belt_workpiece_inset if task.action == "pick" else L)
+        return np.array([x, 0.0, geo.belt_height]), (math.pi if side > 0 else 0.0)
     if task.place == "slide":
-        return np.array([L, geo.slide_offset, geo.slide_height]), math.pi
+        return np.array([geo.slide_x, geo.slide_offset, geo.slide_height]), math.pi
     slot = task.place.split("-", 1)[1]
-    return np.array([L, geo.shelf_offsets[slot], geo.shelf_height]), math.pi
+    return np.array([geo.shelf_x, geo.shelf_offsets[slot], geo.shelf_height]), math.pi
 
 
 def expected_position(task: Task, T_odom_machine: Pose2, geo: MachineGeometry):
-    """Expected target position (odom, 3D) and the face's inward normal yaw (odom)."""
+    """Expected support point (odom, 3D) and the face's inward normal yaw (odom)."""
     p_m, n_yaw_m = interface_in_machine(task, geo)
     x, y, _ = compose(T_odom_machine, (float(p_m[0]), float(p_m[1]), 0.0))
     return np.array([x, y, p_m[2]]), float(wrap_angle(T_odom_machine[2] + n_yaw_m))
 
 
 def gripper_target(p_odom, task: Task, normal_yaw: float, off: TargetOffsetsConfig) -> np.ndarray:
-    """Gripper (end-effector) target in odom from the tracked position."""
+    """Gripper (end-effector) target in odom from the support point ``p_odom``."""
     p = np.asarray(p_odom, dtype=np.float64)
     n = np.array([math.cos(normal_yaw), math.sin(normal_yaw), 0.0])
     if task.action == "pick":

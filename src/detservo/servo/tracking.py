@@ -137,6 +137,8 @@ class ObjectTracker:
             cam_z = T_odom_camera[:3, 2]  # optical axis in odom
             cam_yaw = math.atan2(cam_z[1], cam_z[0])
             alpha, shape = face_alpha(cam_yaw, self.face_normal_yaw), "face"
+        # the top edge helps only for the workpiece; the belt-end and slide labels are
+        # shallow 3D boxes whose top image edge is their far top edge, not the face's
         p_cam = triangulate(
             det.box,
             self.K,
@@ -145,6 +147,7 @@ class ObjectTracker:
             method=self.cfg.method,
             alpha=alpha,
             shape=shape,
+            use_top_edge=shape == "cylinder",
         )
         return (T_odom_camera @ np.append(p_cam, 1.0))[:3]
 
