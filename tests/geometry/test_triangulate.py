@@ -170,3 +170,23 @@ def test_bad_inputs_raise_detservo_error():
         triangulate(box, K, WP_D, WP_H, method="icp")
     with pytest.raises(DetservoError):
         triangulate(box, K, WP_D, WP_H, alpha=float("nan"))
+
+
+@pytest.mark.parametrize("yaw_deg", [-30, -12, 0, 20, 30])
+@pytest.mark.parametrize("bearing_deg", [-20, 0, 15])
+def test_exact_face_box_with_depth_recovers_bottom_centre(yaw_deg, bearing_deg):
+    """The scene's labels are shallow boxes (0.03 m deep): their side shows at an angle.
+    Ground truth: the 8 corners projected; the bottom-face centre is the answer."""
+    alpha, b = math.radians(yaw_deg), math.radians(bearing_deg)
+    w, h, d = 0.03, 0.02, 0.03
+    front = np.array([0.3 * math.sin(b), 0.05, 0.3 * math.cos(b)])
+    n = np.array([math.sin(alpha), 0.0, math.cos(alpha)])
+    f = face_corners(front, w, h, alpha)
+    corners = np.vstack([f, f + d * n])
+    truth = front + d / 2 * n
+    box = box_of(corners)
+    p = triangulate(box, K, w, h, method="exact", alpha=alpha, depth=d, use_top_edge=False)
+    assert np.linalg.norm(p - truth) < 1e-9
+    paper = triangulate(box, K, w, h, method="paper", alpha=alpha, depth=d)
+    if abs(yaw_deg - bearing_deg) >= 25:  # the side face shows: the flat-segment model misreads it
+        assert np.linalg.norm(paper - truth) > 0.01

@@ -71,10 +71,23 @@ at ``z - r`` when the top is above the camera (dy_t < 0), else at ``z + r``:
 each exact; the result averages the two (halving the noise variance), or takes the
 bottom edge alone with ``use_top_edge=False`` (when the top may be cut off).
 
-Face (``shape="face"``: a vertical rectangle ``w`` wide, ``h`` high, known yaw alpha): x and
-z as in "paper" (exact for a segment); the lower edge touches the nearer end of the
-bottom edge when below the camera (the farther when above), and likewise the top edge:
-``y_b = dy_b z_near|far``, ``y_b' = dy_t z_near|far + h``, averaged as above.
+Face (``shape="face"``: a vertical rectangle ``w`` wide, ``h`` high, known yaw alpha, and
+optionally a box ``depth`` deep behind it, like the scene's belt-end and slide labels):
+seen from above the footprint is a rectangle with corners ``F + (+/-w/2) e + {0, depth} n``
+about the front-edge middle ``F``, ``n = (sin alpha, cos alpha)``. The left ray touches the
+corner of least x/z, the right ray the corner of largest x/z; for an assumed pair of
+corners ``o_l``, ``o_r`` the two ray conditions are linear in ``F``:
+
+    F_x - dx_l F_z = dx_l o_l,z - o_l,x,      F_x - dx_r F_z = dx_r o_r,z - o_r,x,
+
+solved, then the extreme corners re-checked at the solution until they agree (two or
+three rounds; for ``depth = 0`` the first round is the paper's segment, exact). The lower
+edge touches the nearest bottom corner when below the camera (the farthest when above),
+``y_b = dy_b z_near|far``; with ``use_top_edge`` the top edge likewise gives
+``y_b' = dy_t z_near|far + h`` (valid for a flat face only) and the two are averaged. The
+result is the centre of the bottom face, ``F + (depth/2) n`` (the front edge's middle for a
+flat face). The "paper" method models the front as a flat segment and adds the same
+``(depth/2) n``.
 """
 
 from __future__ import annotations
@@ -100,6 +113,7 @@ def triangulate(
     *,
     shape: Shape | None = None,
     use_top_edge: bool = True,
+    depth: float = 0.0,
 ) -> np.ndarray:
     """Bottom-centre ``(x, y, z)`` of an object in the camera optical frame, metres.
 
@@ -107,7 +121,8 @@ def triangulate(
     across the silhouette (m); ``height``: the object's height above its support (m;
     needed by "exact" when ``use_top_edge``); ``alpha``: see the module docstring,
     default the ray bearing; ``shape``: "cylinder" (default when ``alpha`` is None) or
-    "face" (default when ``alpha`` is given). Raises :class:`DetservoError` for a box
+    "face" (default when ``alpha`` is given); ``depth``: a face's box depth behind its
+    front (m, 0 for a flat face). Raises :class:`DetservoError` for a box
     that is not finite or has no width, bad intrinsics or sizes, or a solution that
     is not in front of the camera.
     """
@@ -121,6 +136,8 @@ def triangulate(
         shape = "cylinder" if alpha is None else "face"
     if shape not in ("cylinder", "face"):
         raise DetservoError(f"unknown object shape {shape!r} (choose 'cylinder' or 'face')")
+    if not (isinstance(depth, (int, float)) and math.isfinite(depth) and depth >= 0):
+        raise DetservoError(f"face depth must be >= 0 metres, got {depth!r}")
     if alpha is not None and not math.isfinite(alpha):
         raise DetservoError(f"alpha must be finite, got {alpha!r}")
     need_height = method == "exact" and use_top_edge
@@ -136,10 +153,12 @@ def triangulate(
 
     if method == "paper":
         p = _paper(dx_l, dx_r, dy_b, width, alpha)
+        if shape == "face" and depth > 0:
+            p = p + 0.5 * depth * np.array([math.sin(alpha), 0.0, math.cos(alpha)])
     elif shape == "cylinder":
         p = _exact_cylinder(dx_l, dx_r, dy_t, dy_b, width, height, use_top_edge)
     else:
-        p = _exact_face(dx_l, dx_r, dy_t, dy_b, width, height, alpha, use_top_edge)
+        p = _exact_face(dx_l, dx_r, dy_t, dy_b, width, height, alpha, use_top_edge, depth)
     if not (np.all(np.isfinite(p)) and p[2] > 0):
         raise DetservoError(f"box {[u1, v1, u2, v2]} gives no position in front of the camera")
     return p
@@ -185,14 +204,33 @@ def _exact_cylinder(dx_l, dx_r, dy_t, dy_b, width, height, use_top) -> np.ndarra
     return np.array([x, y_b, z])
 
 
-def _exact_face(dx_l, dx_r, dy_t, dy_b, width, height, alpha, use_top) -> np.ndarray:
-    z_r, z_l, x_m, z_m = _segment(dx_l, dx_r, width, alpha)
-    z_near, z_far = min(z_r, z_l), max(z_r, z_l)
+def _exact_face(dx_l, dx_r, dy_t, dy_b, width, height, alpha, use_top, depth) -> np.ndarray:
+    c, s = math.cos(alpha), math.sin(alpha)
+    e = np.array([c, -s])  # along the face, (x, z)
+    n = np.array([s, c])  # into the face
+    corners = np.array([sw * 0.5 * width * e + dd * n for sw in (-1, 1) for dd in (0.0, depth)])
+    i_l, i_r = 0, 2  # the front corners first: the paper's segment
+    A = np.array([[1.0, -dx_l], [1.0, -dx_r]])
+    F = np.zeros(2)
+    for _ in range(6):
+        o_l, o_r = corners[i_l], corners[i_r]
+        F = np.linalg.solve(A, [dx_l * o_l[1] - o_l[0], dx_r * o_r[1] - o_r[0]])
+        pts = F + corners
+        if np.any(pts[:, 1] <= 0):
+            break
+        ratio = pts[:, 0] / pts[:, 1]
+        new_l, new_r = int(np.argmin(ratio)), int(np.argmax(ratio))
+        if ratio[new_l] >= ratio[i_l] - 1e-12 and ratio[new_r] <= ratio[i_r] + 1e-12:
+            break  # the assumed corners are the extreme ones
+        i_l, i_r = new_l, new_r
+    z = F[1] + corners[:, 1]
+    z_near, z_far = float(z.min()), float(z.max())
     y_b = dy_b * (z_near if dy_b > 0 else z_far)
     if use_top:
         y_b_top = dy_t * (z_near if dy_t < 0 else z_far) + height
         y_b = 0.5 * (y_b + y_b_top)
-    return np.array([x_m, y_b, z_m])
+    centre = F + 0.5 * depth * n
+    return np.array([centre[0], y_b, centre[1]])
 
 
 def _check_box(box) -> tuple[float, float, float, float]:

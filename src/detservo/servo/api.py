@@ -155,11 +155,18 @@ class VisualServo:
         self.T_odom_machine: Pose2 = m  # type: ignore[assignment]
         cid, w, h = self._class(self.task.target_kind)
         support, self.normal_yaw = expected_position(self.task, m, self.geometry)
-        face = None if self.task.target_kind == "workpiece" else self.normal_yaw
-        # tracked point -> support point: a face's box has its lower edge h below the support
-        self._to_support = np.array([0.0, 0.0, 0.0 if face is None else h])
+        kind = self.task.target_kind
+        face = None if kind == "workpiece" else self.normal_yaw
+        tc = self.robot.tracking
+        depth = {"workpiece": 0.0, "conveyor": tc.conveyor_depth, "slide": tc.slide_depth}[kind]
+        # tracked point (the object's bottom centre) -> support point: a face label's box
+        # lies h below the support surface and reaches depth/2 behind its front edge
+        n = np.array([math.cos(self.normal_yaw), math.sin(self.normal_yaw), 0.0])
+        self._to_support = (
+            np.zeros(3) if face is None else np.array([0.0, 0.0, h]) - 0.5 * depth * n
+        )
         self.expected = support - self._to_support
-        self.tracker = ObjectTracker(self.robot.tracking, self.robot.camera.K, cid, w, h, face)
+        self.tracker = ObjectTracker(tc, self.robot.camera.K, cid, w, h, face, depth)
         self.tracker.start(self.expected)
         self.search_goal = search_pose(self.task, m, self.geometry, self.robot.targets)
         self.seq = TaskSequencer(self.robot.sequencing, self.task.action, t)

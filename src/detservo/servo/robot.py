@@ -199,6 +199,9 @@ class TrackingConfig:
     conveyor_class: str = "conveyor"
     slide_class: str = "slide"
     min_score: float = 0.0
+    #: depth (m) of the labelled belt end and slide front behind their front face
+    conveyor_depth: float = 0.0
+    slide_depth: float = 0.0
 
     def __post_init__(self):
         _positive("gate_m", self.gate_m)

@@ -88,8 +88,9 @@ class ObjectTracker:
     """Track one object (class ``class_id`` of known ``width``/``height``) in the odom frame.
 
     ``face_normal_yaw`` (rad, odom frame, pointing into the face) makes it a face
-    (conveyor, slide) whose alpha is the camera-face relative yaw; None makes it a
-    yaw-symmetric workpiece (alpha = ray bearing).
+    (conveyor, slide) whose alpha is the camera-face relative yaw, with its label box
+    ``face_depth`` deep; None makes it a yaw-symmetric workpiece (alpha = ray bearing).
+    The tracked point is what triangulation returns: the bottom centre of the object.
     """
 
     def __init__(
@@ -100,6 +101,7 @@ class ObjectTracker:
         width: float,
         height: float,
         face_normal_yaw: float | None = None,
+        face_depth: float = 0.0,
     ):
         self.cfg = cfg
         self.K = np.asarray(K, dtype=np.float64)
@@ -107,6 +109,7 @@ class ObjectTracker:
         self.width = width
         self.height = height
         self.face_normal_yaw = face_normal_yaw
+        self.face_depth = float(face_depth)
         self.filter = MovingAverage(cfg.weights)
         self.expected: np.ndarray | None = None
         self.missed_in_row = 0
@@ -148,6 +151,7 @@ class ObjectTracker:
             alpha=alpha,
             shape=shape,
             use_top_edge=shape == "cylinder",
+            depth=0.0 if shape == "cylinder" else self.face_depth,
         )
         return (T_odom_camera @ np.append(p_cam, 1.0))[:3]
 

@@ -36,6 +36,7 @@ class StudyObject:
     shape: str  # "cylinder" | "face"
     width: float
     height: float
+    depth: float = 0.0  # a face given depth is a 3D box behind it (the scene's labels)
 
 
 #: Sizes: workpiece from the reference doc; the faces' heights are detservo's choice
@@ -44,6 +45,8 @@ OBJECTS = (
     StudyObject("workpiece", "cylinder", 0.040, 0.025),
     StudyObject("conveyor", "face", 0.030, 0.020),
     StudyObject("slide", "face", 0.0585, 0.020),
+    # the scene's conveyor label is a 0.03 m deep box, not a flat face: model error
+    StudyObject("conveyor (3D label box)", "face", 0.030, 0.020, depth=0.030),
 )
 
 
@@ -82,20 +85,26 @@ def cylinder_points(bottom_centre: np.ndarray, diameter: float, height: float, n
     return np.vstack([np.atleast_2d(np.asarray(p, dtype=np.float64)) for p in pts])
 
 
-def face_points(bottom_centre: np.ndarray, width: float, height: float, alpha: float):
-    """The four corners of a vertical w x h rectangle, bottom edge centred at
-    ``bottom_centre``, running along ``(cos alpha, 0, -sin alpha)`` in the camera frame."""
+def face_points(
+    bottom_centre: np.ndarray, width: float, height: float, alpha: float, depth: float = 0.0
+):
+    """The corners of a vertical w x h rectangle, bottom edge centred at ``bottom_centre``,
+    running along ``(cos alpha, 0, -sin alpha)`` in the camera frame; with ``depth`` > 0
+    also the corners of the box extending ``depth`` behind it (along the inward normal
+    ``(sin alpha, 0, cos alpha)``)."""
     c = np.asarray(bottom_centre, dtype=np.float64)
     e = np.array([math.cos(alpha), 0.0, -math.sin(alpha)])
+    n = np.array([math.sin(alpha), 0.0, math.cos(alpha)])
     up = np.array([0.0, -height, 0.0])
-    return np.array(
-        [
-            c - 0.5 * width * e,
-            c + 0.5 * width * e,
-            c - 0.5 * width * e + up,
-            c + 0.5 * width * e + up,
-        ]
-    )
+    front = [
+        c - 0.5 * width * e,
+        c + 0.5 * width * e,
+        c - 0.5 * width * e + up,
+        c + 0.5 * width * e + up,
+    ]
+    if depth > 0:
+        front += [p + depth * n for p in front]
+    return np.array(front)
 
 
 def box_of(points_camera: np.ndarray, K: np.ndarray) -> np.ndarray:
@@ -107,7 +116,7 @@ def box_of(points_camera: np.ndarray, K: np.ndarray) -> np.ndarray:
 def ground_truth_box(obj: StudyObject, bottom_centre, alpha: float, K=K_PAPER) -> np.ndarray:
     if obj.shape == "cylinder":
         return box_of(cylinder_points(bottom_centre, obj.width, obj.height), K)
-    return box_of(face_points(bottom_centre, obj.width, obj.height, alpha), K)
+    return box_of(face_points(bottom_centre, obj.width, obj.height, alpha, obj.depth), K)
 
 
 #: Distance bands (m) of the per-distance medians.
@@ -134,9 +143,12 @@ def run_study(draws: int = 20, seed: int = 0, noises=(0.0, 2.0)) -> list[dict]:
             for b in bearings:
                 for drop in drops:
                     for yaw in yaws if obj.shape == "face" else (None,):
-                        truth = np.array([d * math.sin(b), drop, d * math.cos(b)])
+                        front = np.array([d * math.sin(b), drop, d * math.cos(b)])
                         alpha = float(b if yaw is None else yaw)
-                        box = ground_truth_box(obj, truth, alpha)
+                        box = ground_truth_box(obj, front, alpha)
+                        # the true bottom centre (behind the front edge for a deep box)
+                        n = np.array([math.sin(alpha), 0.0, math.cos(alpha)])
+                        truth = front + 0.5 * obj.depth * n
                         if box[0] < 0 or box[1] < 0 or box[2] > W - 1 or box[3] > H - 1:
                             skipped += 1
                             continue
@@ -164,6 +176,9 @@ def run_study(draws: int = 20, seed: int = 0, noises=(0.0, 2.0)) -> list[dict]:
                                 method=method,
                                 alpha=alpha,
                                 shape=obj.shape,
+                                # as the tracker does: top edge for the workpiece only
+                                use_top_edge=obj.shape == "cylinder",
+                                depth=obj.depth,
                             )
                         except DetservoError:
                             errs.append(np.full(3, np.nan))
