@@ -35,7 +35,7 @@ cutmix:
   cache_size: 64
   p: 0.5
 
-boxes:
+boxes:                          # applied after every step, to every box (touched or not)
   min_visibility: 0.3           # after a crop: fraction of the box still in the image
   min_area: 16.0                # px^2
   min_size: 2.0                 # px

@@ -39,7 +39,7 @@ photometric:
   blur: {sigma_range: [0.5, 1.5], p: 0.3}
   noise: {std_range: [0.01, 0.04], p: 0.3}
 
-boxes:
+boxes:                          # applied after every step, to every box (touched or not)
   min_visibility: 0.3
   min_area: 16.0
   min_size: 2.0

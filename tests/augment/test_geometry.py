@@ -3,6 +3,9 @@ object's colour in the output image."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -10,6 +13,7 @@ from detservo.augment import QuarterTurn, augment_sample, build_pipeline, set_ro
 
 from .scenes import classify, colour_extent, iou, rectangles_scene
 
+ROOT = Path(__file__).resolve().parents[2]
 H, W = 360, 480  # non-square on purpose: rotation must swap the sizes
 
 
@@ -117,3 +121,42 @@ def test_whole_geometric_recipe_with_cutmix(tmp_path):
             out, out_boxes, out_labels, 0.97, extra_colours=[(0, 0, 0), *patch_colours]
         )
     assert shapes == {(H, W), (W, H)}
+
+
+def test_the_paper_recipe_end_to_end(tmp_path):
+    """The shipped paper recipe (hide-and-seek included, which keeps boxes): every box
+    contains the visible extent of its colour, and matches it (IoU >= 0.97) whenever
+    hide-and-seek drew cell size 0 for that image."""
+    from detservo.augment import HideAndSeek
+    from detservo.datasets.imageio import write_image
+
+    hide = (15, 160, 110)
+    patch_colours = [(40, 90, 20), (90, 20, 60)]
+    folder = tmp_path / "unlabelled"
+    for i, c in enumerate(patch_colours):
+        write_image(folder / f"u{i}.png", np.full((100, 150, 3), c, np.uint8))
+    from detservo.augment.recipe import load_recipe
+
+    recipe = load_recipe(ROOT / "training/augment-paper.yaml")
+    recipe = replace(recipe, cutmix=replace(recipe.cutmix, folder=folder))
+    pipeline = build_pipeline(recipe, seed=2, mean_rgb=hide)
+    has = next(t for t in pipeline.transforms if isinstance(t, HideAndSeek))
+    rng = np.random.default_rng(6)
+    unhidden = 0
+    for _ in range(30):
+        image, boxes, labels = rectangles_scene(H, W, 5, rng)
+        out, out_boxes, out_labels = augment_sample(pipeline, image, boxes, labels)
+        extra = [(0, 0, 0), hide, *patch_colours]
+        if has.params.get("cell_size") == 0:
+            _check_boxes_match(out, out_boxes, out_labels, 0.97, extra_colours=extra)
+            unhidden += 1
+            continue
+        classes = classify(out, extra)
+        for box, label in zip(out_boxes, out_labels, strict=True):
+            extent = colour_extent(classes, int(label))
+            if extent is not None:  # fully hidden objects keep their box (no pixels to compare)
+                assert np.all(extent[:2] >= box[:2] - 1) and np.all(extent[2:] <= box[2:] + 1), (
+                    box,
+                    extent,
+                )
+    assert unhidden >= 3
