@@ -57,9 +57,15 @@ def rectangles_scene(
 
 def classify(image: np.ndarray, extra_colours=()) -> np.ndarray:
     """Index of the nearest palette colour per pixel (-1 for background or an extra colour)."""
-    colours = np.array([*PALETTE, BACKGROUND, *extra_colours], dtype=np.int32)
-    d = ((image[..., None, :].astype(np.int32) - colours) ** 2).sum(-1)
-    idx = d.argmin(-1)
+    colours = [*PALETTE, BACKGROUND, *extra_colours]
+    pixels = image.astype(np.int32)
+    best = np.full(image.shape[:2], np.iinfo(np.int32).max, dtype=np.int32)
+    idx = np.zeros(image.shape[:2], dtype=np.int64)
+    for k, colour in enumerate(colours):
+        d = ((pixels - np.array(colour, dtype=np.int32)) ** 2).sum(-1)
+        nearer = d < best
+        best[nearer] = d[nearer]
+        idx[nearer] = k
     return np.where(idx < len(PALETTE), idx, -1)
 
 
