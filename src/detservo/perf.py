@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass
 BENCH_MODULES: dict[str, str] = {
     "datasets": "detservo.datasets.bench",
     "augment": "detservo.augment.bench",
+    "servo": "detservo.servo.bench",
 }
 
 
