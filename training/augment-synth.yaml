@@ -21,7 +21,8 @@ hide_and_seek:
   reference_size: 224
   hide_prob: 0.5
   fill: dataset_mean
-  min_visibility: null
+  min_visibility: 0.2           # a box whose object is (almost) all hidden would teach
+                                # the detector to see objects in grey cells: drop it
   p: 0.5                        # renders have few natural occluders; hide half the time
 
 cutmix:
