@@ -164,3 +164,13 @@ def test_offline_needs_a_train_split(tmp_path):
     src = _write_dataset(tmp_path / "ds", n_train=0)
     with pytest.raises(DetservoError, match="train split"):
         augment_dataset(src, {"rotate90": {}}, tmp_path / "out", copies=1)
+
+
+def test_build_pipeline_for_split_resolves_the_dataset_mean(tmp_path):
+    from detservo.augment import HideAndSeek, build_pipeline_for_split
+
+    ds = load(_write_dataset(tmp_path / "ds", n_train=2))
+    pipeline = build_pipeline_for_split(ROOT / "training/augment-paper.yaml", ds["train"])
+    hs = next(t for t in pipeline.transforms if isinstance(t, HideAndSeek))
+    pixels = np.concatenate([ds["train"].read_image(i).reshape(-1, 3) for i in range(2)])
+    np.testing.assert_allclose(hs.fill, pixels.mean(axis=0), atol=1e-9)

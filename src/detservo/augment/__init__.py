@@ -1,7 +1,8 @@
 """The augmentation stage: albumentations pipelines built from strict YAML recipes.
 
 - :func:`build_pipeline` (recipe -> ``albumentations.Compose`` over pixel xyxy boxes
-  with ``labels``), :func:`augment_sample`, :func:`reseed`, :func:`dataset_mean_rgb`;
+  with ``labels``), :func:`build_pipeline_for_split` (the same, ``dataset_mean`` fills
+  resolved from a split), :func:`augment_sample`, :func:`reseed`, :func:`dataset_mean_rgb`;
 - our transforms :class:`HideAndSeek`, :class:`CutMix` and :class:`QuarterTurn`,
   usable in any Compose;
 - :class:`AugmentedSplit` (online, a torch Dataset over a split) and
@@ -13,6 +14,7 @@ from detservo.augment.hide_and_seek import HideAndSeek
 from detservo.augment.pipeline import (
     augment_sample,
     build_pipeline,
+    build_pipeline_for_split,
     dataset_mean_rgb,
     reseed,
     set_rotation_cycle,
@@ -29,6 +31,7 @@ __all__ = [
     "augment_dataset",
     "augment_sample",
     "build_pipeline",
+    "build_pipeline_for_split",
     "dataset_mean_rgb",
     "load_recipe",
     "reseed",

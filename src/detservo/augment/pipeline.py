@@ -155,6 +155,17 @@ def build_pipeline(
     return pipeline
 
 
+def build_pipeline_for_split(
+    recipe: str | Path | dict[str, Any] | Recipe, split, *, seed: int | None = 0
+) -> A.Compose:
+    """:func:`build_pipeline` for images of ``split`` (a :class:`detservo.datasets.Split`):
+    ``dataset_mean`` fills take the split's mean colour (:func:`dataset_mean_rgb`),
+    computed only when the recipe uses it."""
+    needs_mean = load_recipe(recipe).needs_dataset_mean
+    mean_rgb = dataset_mean_rgb(split) if needs_mean else None
+    return build_pipeline(recipe, seed=seed, mean_rgb=mean_rgb)
+
+
 def reseed(pipeline: A.Compose, seed: int | Sequence[int] | None) -> None:
     """Give the Compose and each of its transforms an independent stream from ``seed``
     (an int, a sequence of ints mixed by SeedSequence, or None for OS entropy)."""
