@@ -82,6 +82,21 @@ def test_dataloader_workers_get_different_but_reproducible_streams(tmp_path):
     assert a[0].image.shape != a[1].image.shape or not np.array_equal(a[0].image, a[1].image)
     c = _epoch(online, 2, seed=8)
     assert any(not np.array_equal(sa.image, sc.image) for sa, sc in zip(a, c, strict=True))
+    # A wrapper around the AugmentedSplit (as training's dataset) is seen through.
+    wrapped = _epoch(_Wrapper(online), 2, seed=7)
+    for sa, sw in zip(a, wrapped, strict=True):
+        np.testing.assert_array_equal(sa.image, sw.image)
+
+
+class _Wrapper(torch.utils.data.Dataset):
+    def __init__(self, source):
+        self.source = source
+
+    def __len__(self):
+        return len(self.source)
+
+    def __getitem__(self, i):
+        return self.source[i]
 
 
 def test_offline_expansion_cycles_the_four_rotations(tmp_path):

@@ -61,14 +61,29 @@ class AugmentedSplit(torch.utils.data.Dataset):
         return Sample(image, boxes, labels, sample.record, [])
 
 
+def _find_augmented(dataset: Any, depth: int = 0) -> AugmentedSplit | None:
+    """The AugmentedSplit inside ``dataset``: itself, or reached through the usual
+    wrapper attributes (``Subset.dataset``, a ``source`` or ``dataset`` attribute)."""
+    if isinstance(dataset, AugmentedSplit):
+        return dataset
+    if depth >= 4:
+        return None
+    for attr in ("dataset", "source"):
+        inner = getattr(dataset, attr, None)
+        if inner is not None and inner is not dataset:
+            found = _find_augmented(inner, depth + 1)
+            if found is not None:
+                return found
+    return None
+
+
 def worker_init_fn(worker_id: int) -> None:
-    """DataLoader hook: reseed this worker's :class:`AugmentedSplit` from
+    """DataLoader hook: reseed this worker's :class:`AugmentedSplit` (found in the
+    loader's dataset or a wrapper around it) from
     ``SeedSequence([dataset.seed, torch worker seed])`` (module doc)."""
     info = torch.utils.data.get_worker_info()
     if info is None:  # called outside a worker
         return
-    dataset = info.dataset
-    while isinstance(dataset, torch.utils.data.Subset):
-        dataset = dataset.dataset
-    if isinstance(dataset, AugmentedSplit):
+    dataset = _find_augmented(info.dataset)
+    if dataset is not None:
         dataset.reseed([dataset.seed, info.seed % 2**63])
