@@ -62,7 +62,8 @@ gripper:                      # section 9
   finger_time_s: 0.5          # s, detservo choice: time to open or close the fingers
 
 tracking:                     # section 6
-  gate_m: 0.4                 # m, nearest detection taken only within this of the estimate
+  gate_m: 0.4                 # m, nearest detection taken only within this of the gate centre
+  gate_on: expected           # gate centre: "expected" (from the machine pose) or "estimate"
   weights: [0.4, 0.3, 0.15, 0.1, 0.05]   # 1, newest first
   on_miss: skip               # "expected" (paper era: feed the expected position) or "skip"
   method: exact               # triangulation: "paper" or "exact"

@@ -129,3 +129,46 @@ def box_corners_world(T_odom_machine, x_range, y_range, z_range):
             for z in z_range:
                 pts.append((mx + c * x - s * y, my + s * x + c * y, z))
     return np.array(pts)
+
+
+def run_drive_loop(
+    servo: VisualServo, oracle: Oracle, start_pose, noise, seed=0, t_max=60.0, dt=1 / 15
+):
+    """As run_loop, but the base is the drive model (ramps, slip, odometry drift): the
+    servo sees odometry, the oracle the true pose. Navigation (Search) moves the
+    odometry pose towards the goal and the true pose by the same step. Returns
+    (outputs, [(true pose, odom pose, gripper position) per cycle])."""
+    from detservo.servo.drive import OmniBase
+
+    base = OmniBase(servo.robot.base.drive, tuple(start_pose), noise, seed=seed)
+    grip = GripperAxes(servo.robot.gripper, t=0.0)
+    outs, states = [], []
+    t = 0.0
+    while t < t_max:
+        g = grip.position
+        dets = oracle(T_odom_camera(base.pose, g, servo.robot))
+        out = servo.step(t, base.odometry, g, detections=dets)
+        outs.append(out)
+        states.append((np.array(base.pose), np.array(base.odometry), g.copy()))
+        if out.finished:
+            break
+        if out.gripper_send and out.gripper_target is not None:
+            grip.set_target(out.gripper_target, t)
+        if out.nav_goal is not None:
+            odom = np.array(base.odometry)
+            d = np.array(out.nav_goal) - odom
+            d[2] = (d[2] + math.pi) % (2 * math.pi) - math.pi
+            dist = np.linalg.norm(d[:2])
+            step = d if dist < 1e-3 else min(1.0, 0.5 * dt / dist) * d
+            new_true, new_odom = np.array(base.pose) + step, odom + step
+            new_true[2] = (new_true[2] + math.pi) % (2 * math.pi) - math.pi
+            new_odom[2] = (new_odom[2] + math.pi) % (2 * math.pi) - math.pi
+            base.set_pose(new_true, odom=new_odom)
+            base.v[:] = 0.0
+            base.command((0.0, 0.0, 0.0))
+        else:
+            base.command(out.base_velocity)
+            base.advance(dt)
+        t += dt
+        grip.advance(t)
+    return outs, states

@@ -240,3 +240,28 @@ def test_servo_runs_where_importing_torch_raises():
     r = subprocess.run([sys.executable, "-c", BLOCKED], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
     assert r.stdout.strip() == "ok Search"
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_pick_with_drive_ramps_slip_and_odometry_drift(seed):
+    """The issue's stress case on this loop: 30 % missed detections, 3 px box noise,
+    10 % base slip, 1 % odometry scale error; the grasp is judged in the true frame."""
+    from detservo.servo.drive import DriveNoise
+
+    from .servo_loop import run_drive_loop
+
+    truth = world_point(C_CS1, -0.14, 0.0, 0.90)
+    sv = VisualServo()
+    sv.start("pick:C-CS1:output", C_CS1, 0.0)
+    oracle = Oracle(
+        cylinder_world(truth), 0, sv.robot.camera.K, K_SIZE, noise_px=3.0, miss=0.3, seed=seed
+    )
+    noise = DriveNoise(slip=0.1, odom_scale=(0.01, 0.01, 0.01))
+    outs, states = run_drive_loop(sv, oracle, (-2.5, 1.5, math.pi / 2), noise, seed=seed)
+    assert outs[-1].success, [str(t) for t in sv.transitions]
+    i = next(k for k, o in enumerate(outs) if o.step == "close")
+    true_pose, _, grip = states[i]
+    ee = end_effector_in_base(grip, ROBOT_CFG)
+    c, s = math.cos(true_pose[2]), math.sin(true_pose[2])
+    ee_world = true_pose[:2] + np.array([c * ee[0] - s * ee[1], s * ee[0] + c * ee[1]])
+    assert np.linalg.norm(ee_world - truth[:2]) < 0.01

@@ -117,3 +117,17 @@ def test_start_checks_expected_position():
         tr.start([np.nan, 0, 0])
     with pytest.raises(DetservoError):
         _ = tr.estimate
+
+
+def test_gate_on_expected_cannot_be_locked_out_by_wild_measurements():
+    truth = np.array([0.45, 0.02, 0.895])
+    wild1, wild2 = truth + np.array([0.12, 0.0, 0.0]), truth + np.array([0.24, 0.0, 0.0])
+    results = {}
+    for gate_on in ("expected", "estimate"):
+        cfg = dataclasses.replace(ROBOT.tracking, gate_on=gate_on, gate_m=0.15)
+        tr = ObjectTracker(cfg, K, 0, 0.04, 0.025)
+        tr.start(truth)
+        for p in [wild1] * 5 + [wild2] * 5:  # a drifting run of bad measurements
+            tr.update([(box_for(p), 0, 0.9)], T)
+        results[gate_on] = tr.update([(box_for(truth), 0, 0.9)], T).accepted
+    assert results == {"expected": True, "estimate": False}

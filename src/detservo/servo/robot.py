@@ -195,6 +195,7 @@ class TrackingConfig:
     weights: tuple[float, ...]  # newest first
     on_miss: Literal["expected", "skip"]
     method: Literal["paper", "exact"]
+    gate_on: Literal["expected", "estimate"] = "expected"
     workpiece_class: str = "workpiece"
     conveyor_class: str = "conveyor"
     slide_class: str = "slide"

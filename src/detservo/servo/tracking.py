@@ -4,9 +4,12 @@
    :mod:`detservo.servo.targets`) fills the filter's history.
 2. Measure: every box of the wanted class is triangulated (camera frame) and mapped
    to the odometry frame, ``p_odom = T_odom_camera p_camera``.
-3. Associate: the measurement nearest (Euclidean, 3D) to the current estimate is taken,
-   and only if it lies within the gate (0.4 m); boxes that cannot be triangulated
-   (NaN, no area, behind the camera) are rejected and counted, never used.
+3. Associate: the measurement nearest (Euclidean, 3D) to the gate centre is taken, and
+   only if it lies within the gate (0.4 m). The centre is the expected position
+   (``gate_on="expected"``, as the reference filter does: a few wild far-range
+   measurements can never lock the track out) or the current estimate
+   (``gate_on="estimate"``). Boxes that cannot be triangulated (NaN, no area, behind the
+   camera) are rejected and counted, never used.
 4. Smooth: a weighted moving average over the last N positions, newest first,
    ``p = sum_i w_i p_i / sum_i w_i`` (weights 0.4, 0.3, 0.15, 0.1, 0.05). A frame without
    an accepted measurement either feeds the expected position (``on_miss="expected"``,
@@ -157,7 +160,7 @@ class ObjectTracker:
 
     def update(self, detections, T_odom_camera: np.ndarray) -> TrackUpdate:
         """Process one frame's detections (any class; others are ignored)."""
-        centre = self.estimate
+        centre = self.expected if self.cfg.gate_on == "expected" else self.estimate
         best, best_d = None, math.inf
         candidates, rejected, why = 0, 0, []
         T = np.asarray(T_odom_camera, dtype=np.float64)
