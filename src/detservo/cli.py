@@ -271,12 +271,13 @@ def data_preview(
     from detservo.datasets.canonical import load
     from detservo.datasets.preview import preview_images, write_preview
 
+    ds = load(dataset)
     transform = None
     if augment is not None:
-        from detservo.augment import build_pipeline
+        from detservo.augment.pipeline import build_pipeline_for_split
 
-        transform = build_pipeline(augment)
-    image = preview_images(load(dataset), split=split, n=n, seed=seed, transform=transform)
+        transform = build_pipeline_for_split(augment, ds[split or next(iter(ds.splits))], seed=seed)
+    image = preview_images(ds, split=split, n=n, seed=seed, transform=transform)
     write_preview(out, image)
     typer.echo(f"wrote {out}")
 
@@ -303,6 +304,100 @@ def data_augment(
 
     counts = augment_dataset(dataset, recipe, out, copies=copies, seed=seed, overwrite=overwrite)
     typer.echo(f"wrote {out}: " + ", ".join(f"{k}: {v} images" for k, v in counts.items()))
+
+
+@data_app.command("synth")
+def data_synth(
+    out: Annotated[Path, typer.Option("--out", "-o", help="New dataset folder to write.")],
+    n: Annotated[int, typer.Option("--n", help="Number of images (split train/val/test).")] = 4000,
+    seed: Annotated[int, typer.Option(help="Random seed (same seed, same bytes).")] = 0,
+    config: Annotated[
+        Path | None, typer.Option(help="Generator config (default: datasets/rcll-synth.yaml).")
+    ] = None,
+    workers: Annotated[int, typer.Option(help="Worker processes.")] = 2,
+    overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
+):
+    """Render a synthetic RCLL dataset (workpiece, conveyor, slide) with ground truth.
+
+    Example: detservo data synth --out datasets/rcll-synth --n 4000 --seed 0
+    """
+    from detservo.datasets.synth import synthesize
+
+    summary = synthesize(out, n, seed=seed, config=config, workers=workers, overwrite=overwrite)
+    splits = ", ".join(f"{k}: {v}" for k, v in summary["splits"].items())
+    typer.echo(f"wrote {out}: {summary['images']} images, {summary['boxes']} boxes ({splits})")
+
+
+@app.command("train")
+def train_cmd(
+    data: Annotated[
+        Path, typer.Option("--data", help="Canonical dataset (train split; val for validation).")
+    ],
+    recipe: Annotated[Path, typer.Option(help="Training recipe (YAML).")] = Path(
+        "training/ssdlite-rcll.yaml"
+    ),
+    model: Annotated[
+        str | None, typer.Option(help="torchvision detection model name (overrides the recipe).")
+    ] = None,
+    weights: Annotated[
+        str | None, typer.Option(help="coco | none | PATH (overrides the recipe).")
+    ] = None,
+    train: Annotated[
+        str | None, typer.Option("--train", help="head | head+neck | all (overrides the recipe).")
+    ] = None,
+    epochs: Annotated[int | None, typer.Option(help="Epochs (overrides the recipe).")] = None,
+    batch_size: Annotated[
+        int | None, typer.Option(help="Batch size per process (overrides the recipe).")
+    ] = None,
+    precision: Annotated[
+        str | None, typer.Option(help="fp32 | bf16 | auto (overrides the recipe).")
+    ] = None,
+    workers: Annotated[
+        int | None, typer.Option(help="DataLoader workers (overrides the recipe).")
+    ] = None,
+    out: Annotated[
+        Path | None, typer.Option(help="Run folder (default: runs/<recipe name>).")
+    ] = None,
+    resume: Annotated[
+        bool, typer.Option(help="Continue the run in OUT from weights/last.pt.")
+    ] = False,
+    force: Annotated[
+        bool, typer.Option(help="With --resume: accept changed training annotations.")
+    ] = False,
+    max_steps: Annotated[
+        int | None, typer.Option(help="Cap the steps per epoch (smoke tests).")
+    ] = None,
+):
+    """Fine-tune a torchvision detector; writes runs/NAME/ (config, metrics.csv, curves, weights).
+
+    Example: detservo train --data datasets/rcll-synth --recipe training/ssdlite-rcll.yaml --weights none
+    Many GPUs: torchrun --nproc-per-node 4 -m detservo.cli train --data ... (same options).
+    """
+    from detservo.training.loop import train as run_training
+    from detservo.training.recipe import load_recipe
+
+    cfg = load_recipe(recipe).replace(
+        model=model,
+        weights=weights,
+        train=train,
+        epochs=epochs,
+        batch_size=batch_size,
+        precision=precision,
+        workers=workers,
+    )
+    if cfg.train not in ("head", "head+neck", "all"):
+        raise DetservoError(f"--train must be head, head+neck or all, not '{cfg.train}'")
+    out = out or Path("runs") / recipe.stem
+    result = run_training(
+        data,
+        cfg,
+        out,
+        resume=resume,
+        force=force,
+        explicit_train=train is not None,
+        max_steps_per_epoch=max_steps,
+    )
+    typer.echo(f"best val mAP@0.5 {result.best_map50:.4f}; run folder {result.run_dir}")
 
 
 @app.command("eval")
@@ -419,12 +514,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         typer.echo("interrupted", err=True)
         return 130
-    except Exception as exc:  # click usage errors
-        import click
-
-        if isinstance(exc, click.ClickException):
+    except typer.TyperException as exc:  # usage errors (bad option, missing argument)
+        if hasattr(exc, "show"):
             exc.show()
-            return exc.exit_code
+            return getattr(exc, "exit_code", 2)
         raise
     return code if isinstance(code, int) else 0
 

@@ -81,3 +81,28 @@ def test_perf_dataset_rows(cli, tmp_path):
     rows = json.loads((tmp_path / "perf.json").read_text())["rows"]
     assert [row["name"] for row in rows] == ["data import (darknet)", "data validate"]
     assert all(row["value"] > 0 and row["unit"] == "images/s" for row in rows)
+
+
+def test_preview_with_augmentation_shows_pairs(canonical, cli, tmp_path):
+    out = tmp_path / "aug.png"
+    r = cli(
+        "data",
+        "preview",
+        canonical,
+        "--split",
+        "train",
+        "--n",
+        "2",
+        "--augment",
+        "training/augment-paper.yaml",
+        "--out",
+        out,
+    )
+    assert r.code == 0, r.err
+    plain = tmp_path / "plain.png"
+    assert (
+        cli("data", "preview", canonical, "--split", "train", "--n", "2", "--out", plain).code == 0
+    )
+    # two cells per image (before | after) instead of one
+    a, b = read_rgb(out).shape, read_rgb(plain).shape
+    assert a[0] * a[1] > 1.8 * b[0] * b[1]

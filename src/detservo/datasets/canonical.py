@@ -134,6 +134,9 @@ class Dataset:
             have = ", ".join(self.splits) or "none"
             raise DetservoError(f"no split '{split}' (splits: {have})", where=self.root) from None
 
+    def get(self, split: str, default: Split | None = None) -> Split | None:
+        return self.splits.get(split, default)
+
     def __contains__(self, split: str) -> bool:
         return split in self.splits
 

@@ -1,0 +1,87 @@
+"""Training recipes: strict YAML (``training/*.yaml``) -> :class:`TrainRecipe`.
+
+Every key is checked (unknown keys are errors naming the key and the file); the
+command line may override a few (model, weights, train, epochs, batch size).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from detservo.config import load_config
+
+TrainMode = Literal["head", "head+neck", "all"]
+
+
+@dataclass(frozen=True)
+class OptimizerConfig:
+    """SGD (momentum, Nesterov off) or AdamW; ``lr`` is the peak learning rate after warm-up."""
+
+    name: Literal["sgd", "adamw"] = "sgd"
+    lr: float = 0.01
+    momentum: float = 0.9
+    weight_decay: float = 4e-5
+
+    def __post_init__(self):
+        if not self.lr > 0:
+            raise ValueError(f"optimizer.lr must be > 0, got {self.lr}")
+
+
+@dataclass(frozen=True)
+class ScheduleConfig:
+    """Linear warm-up over ``warmup_iters`` steps from ``warmup_factor * lr`` to ``lr``, then
+    cosine decay to ``min_lr_factor * lr`` at the last step, or step decay by ``gamma`` at
+    each epoch in ``milestones``."""
+
+    kind: Literal["cosine", "step"] = "cosine"
+    warmup_iters: int = 100
+    warmup_factor: float = 0.001
+    min_lr_factor: float = 0.01
+    milestones: tuple[int, ...] = ()
+    gamma: float = 0.1
+
+
+@dataclass(frozen=True)
+class TrainRecipe:
+    """Everything one training run needs besides the data (see training/README.md)."""
+
+    model: str
+    weights: str = "coco"  # coco | none | path to a checkpoint or torchvision state dict
+    train: TrainMode = "all"
+    input_size: int = 320  # SSD: the fixed square input; R-CNN family: the shorter side
+    epochs: int = 10
+    batch_size: int = 8
+    optimizer: OptimizerConfig = field(default_factory=OptimizerConfig)
+    schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
+    augment: str | None = None  # an augmentation recipe (training/augment-*.yaml) or none
+    patience: int = 10  # epochs without a better val mAP@0.5 before stopping
+    precision: Literal["fp32", "bf16", "auto"] = (
+        "auto"  # auto: bf16 autocast on CPU with AMX, AMP on CUDA
+    )
+    channels_last: bool = True
+    workers: int = 2
+    seed: int = 0
+    val_score_threshold: float = 0.001
+    max_detections: int = 100
+    sample_images: int = 8
+
+    def __post_init__(self):
+        for name in ("epochs", "batch_size", "input_size"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+    def replace(self, **changes: Any) -> TrainRecipe:
+        return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})
+
+
+def load_recipe(path: str | Path | dict) -> TrainRecipe:
+    """Load a recipe; a relative ``augment`` path is taken relative to the recipe's folder."""
+    recipe = load_config(TrainRecipe, path)
+    if isinstance(path, (str, Path)) and recipe.augment and not Path(recipe.augment).is_absolute():
+        beside = Path(path).parent / recipe.augment
+        if beside.exists():
+            recipe = dataclasses.replace(recipe, augment=str(beside))
+    return recipe

@@ -1,0 +1,90 @@
+"""Model registry: any torchvision detection builder by name, with the class head fitted.
+
+torchvision's detectors count the background as class 0, so a dataset with N
+classes gets ``num_classes = N + 1`` and label ``k`` is passed as ``k + 1``.
+
+Weights:
+- ``none``: random initialisation (no backbone weights either);
+- ``coco``: torchvision's COCO weights through its weights API and cache
+  (``$TORCH_HOME/hub/checkpoints``); offline, a one-line error names the file to
+  download and where to put it;
+- a path: a checkpoint of ours or a plain torchvision state dict.
+In the last two cases the class head is adapted: every tensor whose name and
+shape match is copied; the class-specific layers (other shape) stay freshly
+initialised. The names of the copied and the re-initialised tensors are returned.
+"""
+
+from __future__ import annotations
+
+import urllib.error
+from pathlib import Path
+
+import torch
+import torchvision
+from torchvision.models import detection
+
+from detservo.errors import DetservoError
+
+
+def available_models() -> list[str]:
+    return [
+        m
+        for m in torchvision.models.list_models(module=detection)
+        if not m.startswith(("keypoint", "mask"))
+    ]
+
+
+def _builder_kwargs(name: str, input_size: int) -> dict:
+    if name.startswith("ssdlite320"):
+        if input_size != 320:
+            raise DetservoError(f"{name} has a fixed 320 x 320 input; set input_size: 320")
+        return {}
+    if name.startswith("ssd300"):
+        if input_size != 300:
+            raise DetservoError(f"{name} has a fixed 300 x 300 input; set input_size: 300")
+        return {}
+    # R-CNN, RetinaNet, FCOS: resize so the shorter side is input_size (4:3 images fit)
+    return {"min_size": input_size, "max_size": round(input_size * 4 / 3)}
+
+
+def build_model(name: str, num_classes: int, input_size: int) -> torch.nn.Module:
+    """A randomly initialised detector for ``num_classes`` dataset classes (+ background)."""
+    if name not in available_models():
+        raise DetservoError(
+            f"unknown model '{name}' (torchvision detection models: {', '.join(available_models())})"
+        )
+    return torchvision.models.get_model(
+        name,
+        weights=None,
+        weights_backbone=None,
+        num_classes=num_classes + 1,
+        **_builder_kwargs(name, input_size),
+    )
+
+
+def coco_state_dict(name: str) -> dict[str, torch.Tensor]:
+    """torchvision's COCO weights for ``name`` (downloaded once into the torch hub cache)."""
+    weights = torchvision.models.get_model_weights(name).DEFAULT
+    filename = weights.url.rsplit("/", 1)[-1]
+    target = Path(torch.hub.get_dir()) / "checkpoints" / filename
+    try:
+        return weights.get_state_dict(progress=True, check_hash=False)
+    except (urllib.error.URLError, ConnectionError, TimeoutError, OSError) as exc:
+        raise DetservoError(
+            f"cannot download COCO weights for {name} ({exc.__class__.__name__}); offline? "
+            f"download {weights.url} and put it at {target}"
+        ) from None
+
+
+def adapt_state_dict(
+    model: torch.nn.Module, state: dict[str, torch.Tensor]
+) -> tuple[list[str], list[str]]:
+    """Copy every tensor of ``state`` whose name and shape fit ``model``; returns (copied, kept)."""
+    own = model.state_dict()
+    fitting = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}
+    if not fitting:
+        raise DetservoError("the weights share no tensor with this model (another architecture?)")
+    own.update(fitting)
+    model.load_state_dict(own)
+    kept = sorted(k for k in own if k not in fitting)
+    return sorted(fitting), kept

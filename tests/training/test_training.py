@@ -1,0 +1,193 @@
+"""Fine-tuning: freezing, head adaptation, checkpoints (safe loading, resume), bad input."""
+
+import json
+import pickle
+import urllib.error
+
+import pytest
+import torch
+
+from detservo.errors import DetservoError
+from detservo.training.checkpoint import load_checkpoint, save_checkpoint
+from detservo.training.freeze import apply_freeze, parts, train_mode
+from detservo.training.loop import train
+from detservo.training.recipe import TrainRecipe
+from detservo.training.registry import adapt_state_dict, build_model, coco_state_dict
+
+SSD = "ssdlite320_mobilenet_v3_large"
+
+
+def recipe(**kw):
+    base = dict(
+        model=SSD,
+        weights="none",
+        epochs=2,
+        batch_size=2,
+        workers=0,
+        precision="fp32",
+        schedule={"warmup_iters": 1},
+        channels_last=False,
+        sample_images=2,
+    )
+    base.update(kw)
+    from detservo.config import from_dict
+
+    return from_dict(TrainRecipe, base)
+
+
+def test_head_training_freezes_backbone_and_its_batchnorm():
+    torch.manual_seed(0)
+    model = build_model(SSD, 3, 320)
+    frozen = apply_freeze(model, "head")
+    p = parts(model)
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    train_mode(model, frozen)
+    opt = torch.optim.SGD([q for q in model.parameters() if q.requires_grad], lr=0.05)
+    images = [torch.rand(3, 96, 128) for _ in range(2)]
+    targets = [{"boxes": torch.tensor([[10.0, 10.0, 60.0, 50.0]]), "labels": torch.tensor([1])}] * 2
+    loss = sum(model(images, targets).values())
+    loss.backward()
+    opt.step()
+    after = model.state_dict()
+    backbone_keys = [k for k in after if k.startswith("backbone.")]
+    head_keys = [k for k in after if k.startswith("head.")]
+    assert all(
+        torch.equal(before[k], after[k]) for k in backbone_keys
+    )  # weights and BN running stats
+    assert any(not torch.equal(before[k], after[k]) for k in head_keys)
+    assert all(
+        not m.training for m in p["backbone"][0].modules() if isinstance(m, torch.nn.BatchNorm2d)
+    )
+
+
+def test_adapt_head_from_other_class_count(tmp_path):
+    torch.manual_seed(1)
+    donor = build_model(SSD, 5, 320)
+    path = tmp_path / "donor.pt"
+    torch.save(donor.state_dict(), path)  # a plain torchvision state dict
+    model = build_model(SSD, 2, 320)
+    copied, kept = adapt_state_dict(model, load_checkpoint(path))
+    assert kept and all(k.startswith("head.classification_head") for k in kept)
+    assert all(torch.equal(model.state_dict()[k], donor.state_dict()[k]) for k in copied)
+    assert any(k.startswith("backbone.") for k in copied)
+
+
+def test_coco_weights_offline_names_file_and_place(monkeypatch, tmp_path):
+    monkeypatch.setenv("TORCH_HOME", str(tmp_path))
+
+    def offline(*args, **kwargs):
+        raise urllib.error.URLError("no network")
+
+    monkeypatch.setattr(torch.hub, "load_state_dict_from_url", offline)
+    with pytest.raises(DetservoError) as info:
+        coco_state_dict(SSD)
+    msg = str(info.value)
+    assert "https://download.pytorch.org/models/ssdlite320_mobilenet_v3_large_coco" in msg
+    assert str(tmp_path / "hub" / "checkpoints" / "ssdlite320_mobilenet_v3_large_coco") in msg
+    assert "\n" not in msg
+
+
+class Exploit:
+    def __reduce__(self):
+        import os
+
+        return (os.system, ("echo pwned > /dev/null",))
+
+
+def test_crafted_checkpoint_is_refused(tmp_path):
+    path = tmp_path / "evil.pt"
+    torch.save({"model": Exploit()}, path)
+    with pytest.raises(DetservoError, match="refused: not a plain-data checkpoint"):
+        load_checkpoint(path)
+    path.write_bytes(pickle.dumps({"x": Exploit()}))
+    with pytest.raises(DetservoError):
+        load_checkpoint(path)
+
+
+def test_checkpoint_round_trip(tmp_path):
+    state = {
+        "model": {"w": torch.ones(2)},
+        "epoch": 3,
+        "rng": {"python": (3, (1, 2), None)},
+        "recipe": {"a": [1, 2]},
+    }
+    save_checkpoint(tmp_path / "c.pt", state)
+    loaded = load_checkpoint(tmp_path / "c.pt")
+    assert loaded["epoch"] == 3 and torch.equal(loaded["model"]["w"], torch.ones(2))
+
+
+def test_train_writes_run_folder_and_resume_is_exact(tiny, tmp_path):
+    straight = train(tiny, recipe(epochs=2), tmp_path / "straight", max_steps_per_epoch=2)
+    run = tmp_path / "resumed"
+    train(tiny, recipe(epochs=1), run, max_steps_per_epoch=2)
+    # the killed run is continued with its saved recipe, extended to 2 epochs by the resume
+    ckpt = load_checkpoint(run / "weights" / "last.pt")
+    ckpt["recipe"]["epochs"] = 2
+    save_checkpoint(run / "weights" / "last.pt", ckpt)
+    resumed = train(tiny, recipe(epochs=2), run, resume=True, max_steps_per_epoch=2)
+    a, b = straight.model.state_dict(), resumed.model.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    for name in (
+        "config.yaml",
+        "metrics.csv",
+        "train_log.jsonl",
+        "curves.png",
+        "samples.png",
+        "weights/best.pt",
+    ):
+        assert (run / name).exists(), name
+    rows = (run / "metrics.csv").read_text().splitlines()
+    assert rows[0].startswith("epoch,step,loss") and len(rows) == 3
+    events = [
+        json.loads(line)["event"] for line in (run / "train_log.jsonl").read_text().splitlines()
+    ]
+    assert events.count("epoch") == 2 and events.count("start") == 2
+
+
+def test_resume_on_other_data_is_refused(tiny, tmp_path):
+    run = tmp_path / "r"
+    train(tiny, recipe(epochs=1), run, max_steps_per_epoch=1)
+    ann = tiny / "annotations" / "train.json"
+    data = json.loads(ann.read_text())
+    data["annotations"] = data["annotations"][1:]
+    ann.write_text(json.dumps(data))
+    with pytest.raises(DetservoError, match="annotation hash mismatch"):
+        train(tiny, recipe(epochs=2), run, resume=True)
+
+
+def test_bad_training_inputs(tiny, tmp_path, cli):
+    (tmp_path / "bad.yaml").write_text(f"model: {SSD}\nepoch: 3\n")
+    r = cli("train", "--data", tiny, "--recipe", tmp_path / "bad.yaml")
+    assert r.code == 1 and "unknown key 'epoch'" in r.err and "bad.yaml" in r.err
+    ann = tiny / "annotations" / "train.json"
+    data = json.loads(ann.read_text())
+    data["images"][0]["width"] = 20
+    ann.write_text(json.dumps(data))
+    with pytest.raises(DetservoError, match="smaller than the 32 px minimum"):
+        train(tiny, recipe(), tmp_path / "x")
+    data["images"], data["annotations"] = [], []
+    ann.write_text(json.dumps(data))
+    with pytest.raises(DetservoError, match="no images to train on"):
+        train(tiny, recipe(), tmp_path / "y")
+
+
+def test_checkpoint_with_other_classes_needs_explicit_train(tiny, tmp_path):
+    run = tmp_path / "r"
+    train(tiny, recipe(epochs=1), run, max_steps_per_epoch=1)
+    spec = tiny / "dataset.yaml"
+    spec.write_text(spec.read_text().replace("name: wedge", "name: cone"))
+    with pytest.raises(DetservoError, match="pass --train"):
+        train(
+            tiny,
+            recipe(weights=str(run / "weights" / "last.pt"), epochs=1),
+            tmp_path / "s",
+            max_steps_per_epoch=1,
+        )
+    result = train(
+        tiny,
+        recipe(weights=str(run / "weights" / "last.pt"), epochs=1, train="head"),
+        tmp_path / "t",
+        explicit_train=True,
+        max_steps_per_epoch=1,
+    )
+    assert result.history
