@@ -1,7 +1,7 @@
 # Accurate tier: Faster R-CNN with a MobileNetV3-Large FPN backbone.
 # detservo train --data datasets/rcll-synth --recipe training/fasterrcnn-rcll.yaml
 model: fasterrcnn_mobilenet_v3_large_fpn
-weights: coco
+weights: none           # no model hub is reachable here; where one is, --weights coco is the paper's recipe
 train: all
 input_size: 480          # shorter side; 640 x 480 frames keep their size
 epochs: 20

@@ -18,7 +18,9 @@ from dataclasses import asdict, dataclass
 
 BENCH_MODULES: dict[str, str] = {
     "datasets": "detservo.datasets.bench",
+    "scene": "detservo.scene.bench",
     "augment": "detservo.augment.bench",
+    "training": "detservo.training.bench",
     "servo": "detservo.servo.bench",
 }
 

@@ -60,6 +60,16 @@ def mean_over_ranks(ctx: Context, values: list[float]) -> list[float]:
     return (t / ctx.world_size).tolist()
 
 
+def sync_buffers(ctx: Context, model: torch.nn.Module) -> None:
+    """Copy rank 0's buffers (BatchNorm running statistics) to every rank.
+
+    DDP broadcasts buffers at the start of each forward pass, so after the last step
+    each rank holds the statistics of its own last batch; this makes them agree."""
+    if ctx.distributed:
+        for buffer in model.buffers():
+            dist.broadcast(buffer, src=0)
+
+
 def barrier(ctx: Context) -> None:
     if ctx.distributed:
         dist.barrier()

@@ -314,6 +314,7 @@ def _train(
                 ips = seen * ctx.world_size / (time.perf_counter() - t0)
                 progress.update(task, advance=1, loss=loss_sum / n_steps, lr=lr, ips=ips)
         epoch_s = time.perf_counter() - t0
+        distributed.sync_buffers(ctx, model)
         mean_loss, ips = distributed.mean_over_ranks(
             ctx, [loss_sum / max(n_steps, 1), seen / epoch_s]
         )

@@ -1,0 +1,73 @@
+"""Training benchmarks: images/s of one optimiser step, both tiers, fp32 and bf16.
+
+Each row times full training steps (forward, loss, backward, SGD step) on a batch
+of random 640 x 480 images with 3 boxes each, after 2 warm-up steps; the value is
+batch / median step time over the repeats. Data loading is not included (the
+augmentation rows show it runs several times faster). The epoch row is
+4000 images / the measured rate, not a timed epoch.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from detservo.perf import PerfRow, median_time
+from detservo.training.freeze import apply_freeze, train_mode
+from detservo.training.registry import build_model
+
+TIERS = (("ssdlite320_mobilenet_v3_large", 320, 8), ("fasterrcnn_mobilenet_v3_large_fpn", 480, 4))
+
+
+def _step_fn(name: str, size: int, batch: int, dtype: torch.dtype | None):
+    torch.manual_seed(0)
+    model = build_model(name, 3, size).to(memory_format=torch.channels_last)
+    frozen = apply_freeze(model, "all")
+    train_mode(model, frozen)
+    opt = torch.optim.SGD(model.parameters(), lr=1e-3, momentum=0.9)
+    images = [torch.rand(3, 480, 640) for _ in range(batch)]
+    targets = [
+        {
+            "boxes": torch.tensor(
+                [[50.0, 60, 150, 200], [300, 100, 360, 180], [400, 300, 600, 460]]
+            ),
+            "labels": torch.tensor([1, 2, 3]),
+        }
+        for _ in range(batch)
+    ]
+
+    def step():
+        with torch.autocast("cpu", dtype=dtype, enabled=dtype is not None):
+            loss = sum(model(images, targets).values())
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    return step
+
+
+def run(quick: bool = False) -> list[PerfRow]:
+    threads = torch.get_num_threads()
+    repeats = 2 if quick else 5
+    rows = []
+    tiers = TIERS[:1] if quick else TIERS
+    for name, size, batch in tiers:
+        for label, dtype in (("fp32", None), ("bf16", torch.bfloat16)):
+            t = median_time(_step_fn(name, size, batch, dtype), repeats=repeats, warmup=2)
+            ips = batch / t
+            detail = (
+                f"batch {batch} of 640x480, input {size}, channels_last, median of {repeats} steps"
+            )
+            rows.append(
+                PerfRow("training", f"train step {name} {label}", ips, "images/s", threads, detail)
+            )
+            rows.append(
+                PerfRow(
+                    "training",
+                    f"epoch of 4000 images {name} {label}",
+                    4000 / ips,
+                    "s",
+                    threads,
+                    "4000 / the rate above",
+                )
+            )
+    return rows
