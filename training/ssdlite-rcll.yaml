@@ -1,7 +1,7 @@
 # Fast tier: SSDlite 320 (MobileNetV3-Large), the counterpart of the paper's YOLOv4-tiny.
 # detservo train --data datasets/rcll-synth --recipe training/ssdlite-rcll.yaml
 model: ssdlite320_mobilenet_v3_large
-weights: coco            # coco | none | path/to/checkpoint.pt
+weights: none           # coco | none | PATH. No model hub is reachable here; where one is, --weights coco is the paper's recipe
 train: all               # head | head+neck | all
 input_size: 320          # fixed square input of SSDlite 320
 epochs: 30
