@@ -40,7 +40,7 @@ from detservo.training.plots import plot_curves, plot_samples
 from detservo.training.precision import autocast_dtype
 from detservo.training.predict import predict_split
 from detservo.training.recipe import TrainRecipe
-from detservo.training.registry import adapt_state_dict, build_model, coco_state_dict
+from detservo.training.registry import adapt_state_dict, build_model, coco_state_dict, set_inference_limits
 from detservo.training.schedule import learning_rate
 
 METRIC_COLUMNS = (
@@ -155,6 +155,7 @@ def _train(
     random.seed(recipe.seed)
     np.random.seed(recipe.seed % 2**32)
     model = build_model(recipe.model, len(dataset.class_names), recipe.input_size)
+    set_inference_limits(model, recipe.val_score_threshold, recipe.max_detections)
     weights_note = "resumed"
     checkpoint = None
     if resume:

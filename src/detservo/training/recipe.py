@@ -64,8 +64,8 @@ class TrainRecipe:
     channels_last: bool = True
     workers: int = 2
     seed: int = 0
-    val_score_threshold: float = 0.001
-    max_detections: int = 100
+    val_score_threshold: float = 0.001  # the model's score floor when validating (mAP needs low scores)
+    max_detections: int = 100  # per image, as COCO evaluation caps
     sample_images: int = 8
 
     def __post_init__(self):
