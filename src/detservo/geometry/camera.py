@@ -156,8 +156,6 @@ class Camera:
             "K": self.K.tolist(),
             "dist": list(self.dist),
             "T_world_camera": self.T_world_camera.tolist(),
-            "width": self.width,
-            "height": self.height,
         }
 
     @classmethod

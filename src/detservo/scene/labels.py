@@ -3,8 +3,11 @@
 For each labelled object (kinds workpiece, conveyor, slide) seen in a render:
 
 - ``box``: the tight box of its visible pixels, xyxy in the camera model's pixel
-  coordinates (pixel centres at integers, so pixel i spans [i - 1/2, i + 1/2]),
-  clipped to [0, W] x [0, H];
+  coordinates (pixel centres at integers): [u_min, v_min, u_max, v_max] are the
+  centres of the extreme visible pixels. The rasteriser (OpenCV's polygon fill)
+  covers a pixel when the projected surface comes within half a pixel of its
+  centre, so these centres estimate the continuous projected extent to +-0.5 px.
+  Boxes under ``min_size`` px (about two pixels' worth of object) get no label;
 - ``visibility`` = visible pixels / pixels of its unoccluded silhouette, where the
   silhouette is the convex hull of its projected front faces (all labelled
   objects are convex); silhouette parts outside the image count by their area;
@@ -37,7 +40,9 @@ class Label:
     object: SceneObject
 
 
-def compute_labels(result: RenderResult, world: World, min_visibility: float = 0.0) -> list[Label]:
+def compute_labels(
+    result: RenderResult, world: World, min_visibility: float = 0.0, min_size: float = 1.0
+) -> list[Label]:
     """The labels of ``result`` (see module doc), in instance order."""
     ids = result.instance_ids
     h, w = ids.shape
@@ -79,14 +84,9 @@ def compute_labels(result: RenderResult, world: World, min_visibility: float = 0
         c0, c1 = x0 + cols[0], x0 + cols[-1]
         if distorted:
             truncated = truncated or bool(r0 == 0 or c0 == 0 or r1 == h - 1 or c1 == w - 1)
-        box = np.array(
-            [
-                max(0.0, c0 - 0.5),
-                max(0.0, r0 - 0.5),
-                min(float(w), c1 + 0.5),
-                min(float(h), r1 + 0.5),
-            ]
-        )
+        if c1 - c0 < min_size or r1 - r0 < min_size:
+            continue
+        box = np.array([c0, r0, c1, r1], dtype=float)
         labels.append(Label(inst, obj.class_id, box, float(visibility), truncated, visible, obj))
     return labels
 

@@ -1,0 +1,256 @@
+"""``detservo data synth``: a synthetic RCLL dataset rendered from :mod:`detservo.scene`.
+
+Image ``i`` of a run with seed ``s`` is drawn from its own generator,
+``numpy.random.SeedSequence([s, i])``, so it does not depend on the order in which
+worker processes handle the images: the same seed gives the same bytes with any
+number of workers. Images go to splits by a seeded permutation (``splits``
+fractions). The dataset is written through :class:`DatasetWriter`, so a failed or
+killed run leaves no dataset at ``--out``.
+
+Every image record carries ``camera`` (K, dist, T_world_camera) and ``synth``
+(seed, index, layout, target); every annotation ``object`` (T_world_object,
+size), ``visibility`` and ``truncated`` (DESIGN.md).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from detservo.config import load_config, to_dict
+from detservo.datasets.canonical import DatasetWriter
+from detservo.datasets.spec import DatasetSpec
+from detservo.errors import ConfigError, DetservoError
+from detservo.geometry.camera import PAPER_INTRINSICS, Camera
+from detservo.scene.effects import EffectsConfig, apply_effects
+from detservo.scene.labels import compute_labels
+from detservo.scene.layout import Layout, load_layout
+from detservo.scene.render import render
+from detservo.scene.sampling import SceneConfig, ViewConfig, sample_scene
+from detservo.scene.world import LABEL_CLASSES
+
+DEFAULT_CONFIG = Path(__file__).resolve().parents[3] / "datasets" / "rcll-synth.yaml"
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    width: int = 640
+    height: int = 480
+    fx: float = PAPER_INTRINSICS[0]
+    fy: float = PAPER_INTRINSICS[1]
+    cx: float = PAPER_INTRINSICS[2]
+    cy: float = PAPER_INTRINSICS[3]
+    dist: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def camera(self) -> Camera:
+        return Camera(self.width, self.height, self.fx, self.fy, self.cx, self.cy, self.dist)
+
+
+@dataclass(frozen=True)
+class SynthConfig:
+    """The generator config (``datasets/rcll-synth.yaml``; strict keys)."""
+
+    name: str = "rcll-synth"
+    spec: Path = Path("rcll.yaml")
+    layouts: tuple[str, ...] = ("paper-evaluation", "grasping-challenge")
+    splits: dict[str, float] = field(
+        default_factory=lambda: {"train": 0.8, "val": 0.1, "test": 0.1}
+    )
+    min_visibility: float = 0.25
+    jpeg_quality: int = 92
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    view: ViewConfig = field(default_factory=ViewConfig)
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    effects: EffectsConfig = field(default_factory=EffectsConfig)
+
+    def __post_init__(self):
+        if not self.layouts:
+            raise ValueError("layouts: name at least one layout")
+        if (
+            not self.splits
+            or min(self.splits.values()) < 0
+            or abs(sum(self.splits.values()) - 1) > 1e-6
+        ):
+            raise ValueError(
+                f"splits must be non-negative fractions summing to 1, got {self.splits}"
+            )
+        if not 0 <= self.min_visibility <= 1:
+            raise ValueError("min_visibility must lie in [0, 1]")
+        if not 1 <= self.jpeg_quality <= 100:
+            raise ValueError("jpeg_quality must lie in [1, 100]")
+
+
+def load_synth_config(path: str | Path | None = None) -> tuple[SynthConfig, Path]:
+    """The config and the folder its relative paths start from (default: the shipped file)."""
+    path = Path(path) if path is not None else DEFAULT_CONFIG
+    return load_config(SynthConfig, path), path.resolve().parent
+
+
+def split_assignment(n: int, seed: int, fractions: dict[str, float]) -> list[str]:
+    """Split name per image index: a seeded permutation cut at the cumulative fractions."""
+    order = np.random.default_rng(np.random.SeedSequence([seed, 0x5911])).permutation(n)
+    names = list(fractions)
+    bounds = np.round(np.cumsum([fractions[k] for k in names]) * n).astype(int)
+    out = [""] * n
+    start = 0
+    for name, stop in zip(names, bounds, strict=True):
+        for idx in order[start:stop]:
+            out[int(idx)] = name
+        start = stop
+    return out
+
+
+@dataclass
+class SynthImage:
+    index: int
+    jpeg: bytes
+    record_extra: dict[str, Any]
+    boxes: np.ndarray
+    labels: np.ndarray
+    annotation_extras: list[dict[str, Any]]
+
+
+class ImageMaker:
+    """Renders image ``index`` of a run (a picklable job for worker processes)."""
+
+    def __init__(self, cfg: SynthConfig, layouts: list[Layout], seed: int):
+        self.cfg = cfg
+        self.layouts = layouts
+        self.seed = seed
+        self.camera = cfg.camera.camera()
+
+    def __call__(self, index: int) -> SynthImage:
+        cfg = self.cfg
+        rng = np.random.default_rng(np.random.SeedSequence([self.seed, index]))
+        scene = sample_scene(rng, self.layouts, self.camera, cfg.scene, cfg.view)
+        result = render(scene.world, scene.camera, scene.settings)
+        labels = compute_labels(result, scene.world, cfg.min_visibility)
+        rgb = apply_effects(result.rgb, rng, cfg.effects)
+        ok, buf = cv2.imencode(
+            ".jpg",
+            cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR),
+            [cv2.IMWRITE_JPEG_QUALITY, cfg.jpeg_quality],
+        )
+        if not ok:
+            raise DetservoError(f"JPEG encoding failed for image {index}")
+        record = {
+            "camera": scene.camera.to_record(),
+            "synth": {"seed": self.seed, "index": index, **scene.meta},
+        }
+        extras = [
+            {
+                "object": lab.object.to_record(),
+                "visibility": round(lab.visibility, 6),
+                "truncated": lab.truncated,
+                "instance": lab.object.name,
+            }
+            for lab in labels
+        ]
+        boxes = np.array([lab.box for lab in labels], dtype=float).reshape(-1, 4)
+        classes = np.array([lab.class_id for lab in labels], dtype=np.int64)
+        return SynthImage(index, buf.tobytes(), record, boxes, classes, extras)
+
+
+_worker_maker: ImageMaker | None = None
+
+
+def _init_worker(maker: ImageMaker) -> None:
+    global _worker_maker
+    cv2.setNumThreads(1)
+    _worker_maker = maker
+
+
+def _work(index: int) -> SynthImage:
+    assert _worker_maker is not None
+    return _worker_maker(index)
+
+
+def synthesize(
+    out: str | Path,
+    n: int,
+    seed: int = 0,
+    config: str | Path | None = None,
+    workers: int = 2,
+    overwrite: bool = False,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Render ``n`` images into a canonical dataset at ``out``; returns a summary."""
+    if n < 1:
+        raise DetservoError(f"--n must be >= 1, got {n}")
+    if workers < 1:
+        raise DetservoError(f"--workers must be >= 1, got {workers}")
+    cfg, base = load_synth_config(config)
+    spec = DatasetSpec.load(_resolve(base, cfg.spec))
+    if tuple(spec.names) != LABEL_CLASSES:
+        raise ConfigError(
+            f"the synthetic generator labels {', '.join(LABEL_CLASSES)} in that order; "
+            f"the spec has {', '.join(spec.names)}",
+            where=_resolve(base, cfg.spec),
+        )
+    layouts = [load_layout(_resolve_layout(base, name)) for name in cfg.layouts]
+    spec = DatasetSpec(
+        cfg.name,
+        spec.classes,
+        {
+            **spec.provenance,
+            "source": "detservo data synth",
+            "command": f"detservo data synth --n {n} --seed {seed}",
+            "seed": seed,
+            "n": n,
+            "config": to_dict(cfg),
+        },
+    )
+    maker = ImageMaker(cfg, layouts, seed)
+    split_of = split_assignment(n, seed, cfg.splits)
+    counts = {name: 0 for name in cfg.splits}
+    n_boxes = 0
+    with DatasetWriter(out, spec, overwrite=overwrite) as writer:
+        for item in _images(maker, n, workers, progress):
+            split = split_of[item.index]
+            name = writer.reserve_name(f"{split}/{item.index:06d}.jpg")
+            path = writer.images_dir / name
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_bytes(item.jpeg)
+            writer.add_image(
+                split,
+                name,
+                cfg.camera.width,
+                cfg.camera.height,
+                item.boxes,
+                item.labels,
+                record_extra=item.record_extra,
+                annotation_extras=item.annotation_extras,
+            )
+            counts[split] += 1
+            n_boxes += len(item.labels)
+    return {"out": str(out), "images": n, "boxes": n_boxes, "splits": counts}
+
+
+def _images(maker: ImageMaker, n: int, workers: int, progress: bool):
+    from detservo.progress import track
+
+    if workers == 1:
+        cv2.setNumThreads(1)
+        it = map(maker, range(n))
+        yield from (track(it, "synth", total=n) if progress else it)
+        return
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(workers, initializer=_init_worker, initargs=(maker,)) as pool:
+        it = pool.imap(_work, range(n), chunksize=2)
+        yield from (track(it, "synth", total=n) if progress else it)
+
+
+def _resolve(base: Path, p: Path) -> Path:
+    return p if p.is_absolute() else base / p
+
+
+def _resolve_layout(base: Path, name: str) -> str | Path:
+    candidate = base / name
+    if name.endswith((".yaml", ".yml")):
+        return candidate if not Path(name).is_absolute() else Path(name)
+    return name
