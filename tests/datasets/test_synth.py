@@ -1,0 +1,108 @@
+"""``detservo data synth``: determinism, ground-truth fields, atomic writing, CLI."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from detservo.cli import main
+from detservo.datasets import load
+from detservo.datasets.synth import DEFAULT_CONFIG, ImageMaker, split_assignment, synthesize
+from detservo.datasets.validate import validate
+from tests.scene.helpers import projected_box, surface_points
+
+
+def _files(root: Path) -> dict[str, bytes]:
+    return {
+        str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()
+    }
+
+
+@pytest.fixture(scope="module")
+def synth_pair(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("synth")
+    synthesize(tmp / "one", 10, seed=7, workers=1, progress=False)
+    synthesize(tmp / "two", 10, seed=7, workers=2, progress=False)
+    return tmp / "one", tmp / "two"
+
+
+def test_same_seed_gives_same_bytes_whatever_the_worker_count(synth_pair, tmp_path):
+    one, two = synth_pair
+    a, b = _files(one), _files(two)
+    assert a.keys() == b.keys()
+    assert all(a[k] == b[k] for k in a)
+    synthesize(tmp_path / "other", 3, seed=8, workers=1, progress=False)
+    other = _files(tmp_path / "other")
+    jpgs = [k for k in other if k.endswith(".jpg")]
+    assert jpgs and all(other[k] != a.get(k) for k in jpgs)
+
+
+def test_dataset_validates_and_carries_ground_truth(synth_pair):
+    root = synth_pair[0]
+    assert validate(root).ok
+    ds = load(root)
+    assert ds.class_names == ["workpiece", "conveyor", "slide"]
+    assert {c.name: (c.width, c.height) for c in ds.classes}["slide"] == (0.0585, 0.02)
+    assert sorted(ds.splits) == ["test", "train", "val"]
+    assert sum(len(s) for s in ds.splits.values()) == 10
+    n_ann = 0
+    for split in ds.splits.values():
+        for rec in split.images:
+            cam = rec["camera"]
+            assert np.asarray(cam["K"]).shape == (3, 3) and len(cam["dist"]) == 5
+            assert np.asarray(cam["T_world_camera"]).shape == (4, 4)
+            for ann in split.annotations_of(rec["id"]):
+                n_ann += 1
+                assert 0.25 <= ann["visibility"] <= 1 and isinstance(ann["truncated"], bool)
+                kind = ds.class_names[ann["category_id"]]
+                x, y, w, h = ann["bbox"]
+                want = projected_box(cam, surface_points(ann["object"], kind))
+                # occlusion and the image border only shrink a box: it lies inside the projection
+                assert x >= want[0] - 1 and y >= want[1] - 1
+                assert x + w <= want[2] + 1 and y + h <= want[3] + 1
+                if not ann["truncated"] and ann["visibility"] > 0.999:
+                    np.testing.assert_allclose([x, y, x + w, y + h], want, atol=1.0)
+    assert n_ann > 0
+
+
+def test_split_assignment_follows_the_fractions():
+    names = split_assignment(100, 3, {"train": 0.8, "val": 0.1, "test": 0.1})
+    assert [names.count(k) for k in ("train", "val", "test")] == [80, 10, 10]
+    assert names == split_assignment(100, 3, {"train": 0.8, "val": 0.1, "test": 0.1})
+    assert names != split_assignment(100, 4, {"train": 0.8, "val": 0.1, "test": 0.1})
+
+
+def test_a_failed_run_leaves_no_dataset(tmp_path, monkeypatch):
+    original = ImageMaker.__call__
+
+    def failing(self, index):
+        if index == 3:
+            raise KeyboardInterrupt  # as if the user pressed Ctrl-C mid-run
+        return original(self, index)
+
+    monkeypatch.setattr(ImageMaker, "__call__", failing)
+    with pytest.raises(KeyboardInterrupt):
+        synthesize(tmp_path / "out", 6, seed=0, workers=1, progress=False)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_writes_a_dataset_and_rejects_a_misspelt_key(tmp_path, capsys):
+    out = tmp_path / "ds"
+    assert main(["data", "synth", "--out", str(out), "--n", "3", "--workers", "1"]) == 0
+    assert "3 images" in capsys.readouterr().out
+    coco = json.loads((out / "annotations" / "train.json").read_text())
+    assert all("camera" in r for r in coco["images"])
+    # an existing output is refused unless --overwrite
+    assert main(["data", "synth", "--out", str(out), "--n", "3", "--workers", "1"]) == 1
+    cfg = yaml.safe_load(DEFAULT_CONFIG.read_text())
+    cfg["spec"] = str(DEFAULT_CONFIG.parent / "rcll.yaml")
+    cfg["view"]["distnce"] = cfg["view"].pop("distance")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(cfg))
+    assert (
+        main(["data", "synth", "--out", str(tmp_path / "x"), "--n", "2", "--config", str(bad)]) == 1
+    )
+    err = capsys.readouterr().err
+    assert "view.distnce" in err and str(bad) in err

@@ -1,0 +1,88 @@
+"""Layouts against the reference doc, the view sampler's ranges, the image effects' maths."""
+
+import numpy as np
+import pytest
+
+from detservo.errors import ConfigError
+from detservo.geometry import paper_camera
+from detservo.scene.effects import (
+    EffectsConfig,
+    apply_effects,
+    exposure_white_balance,
+    gaussian_blur,
+    jpeg_roundtrip,
+    sensor_noise,
+)
+from detservo.scene.layout import build_world, load_layout
+from detservo.scene.render import render
+from detservo.scene.sampling import SceneConfig, ViewConfig, sample_scene
+from detservo.scene.world import BELT_TOP, machine_input_point
+
+
+def test_shipped_layouts_hold_the_reference_poses():
+    paper = load_layout("paper-evaluation")
+    got = {m.name: (m.type, m.x, m.y, m.yaw) for m in paper.machines}
+    assert got == {
+        "C-BS": ("BS", -1.5, 1.475, 0.0),
+        "C-CS1": ("CS", -2.518, 3.518, -2.356),
+        "C-RS1": ("RS", -4.525, 2.5, -1.5708),
+    }
+    gc = load_layout("grasping-challenge")
+    assert gc.machine("C-RS1").yaw == pytest.approx(np.pi, abs=1e-4)
+    world, poses = build_world(gc)
+    # the input point lies 0.175 m along the machine's +x from its centre, at belt height
+    p = machine_input_point(poses["C-BS"], "input")
+    # (the file gives yaw 1.5708 for pi/2: 4e-6 rad x 0.175 m is under 1e-6 m)
+    np.testing.assert_allclose(p, [-0.475, 1.5 + 0.175, BELT_TOP], atol=1e-6)
+    kinds = [o.kind for o in world.objects.values()]
+    assert kinds.count("conveyor") == 6 and kinds.count("slide") == 1 and kinds.count("shelf") == 1
+
+
+def test_layout_with_a_misspelt_key_is_refused(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(
+        "name: x\nfield: {x: [0, 1], y: [0, 1]}\nmachines:\n  - {name: A, type: BS, x: 0, y: 0, yw: 0}\n"
+    )
+    with pytest.raises(ConfigError, match=r"machines\[0\]\.yw"):
+        load_layout(bad)
+
+
+def test_sampled_views_follow_the_config_and_the_seed():
+    layouts = [load_layout("paper-evaluation"), load_layout("grasping-challenge")]
+    view = ViewConfig()
+    for i in range(15):
+        s = sample_scene(np.random.default_rng(i), layouts, paper_camera(), SceneConfig(), view)
+        assert view.distance[0] - 1e-9 <= s.meta["distance"] <= view.distance[1] + 1e-9
+        assert view.height[0] <= s.camera.position[2] <= view.height[1]
+    a = sample_scene(np.random.default_rng(99), layouts, paper_camera(), SceneConfig(), view)
+    b = sample_scene(np.random.default_rng(99), layouts, paper_camera(), SceneConfig(), view)
+    ra, rb = render(a.world, a.camera, a.settings), render(b.world, b.camera, b.settings)
+    assert np.array_equal(ra.rgb, rb.rgb) and np.array_equal(ra.instance_ids, rb.instance_ids)
+
+
+def test_effects_do_what_their_formulas_say():
+    rng = np.random.default_rng(0)
+    img = np.full((60, 80, 3), 100, np.uint8)
+    out = exposure_white_balance(img, 1.2, (1.0, 0.5, 2.0))
+    assert out[0, 0].tolist() == [120, 60, 240]
+    assert exposure_white_balance(img, 3.0, (1, 1, 1))[0, 0].tolist() == [255, 255, 255]  # clipped
+    noisy = sensor_noise(img, 4.0, rng)
+    assert noisy.astype(float).std() == pytest.approx(4.0, rel=0.1)
+    assert abs(noisy.astype(float).mean() - 100) < 0.5
+    edge = np.zeros((40, 40, 3), np.uint8)
+    edge[:, 20:] = 200
+    blurred = gaussian_blur(edge, 2.0)
+    assert 0 < blurred[20, 19, 0] < 200 and blurred[20, 0, 0] == 0
+    jp = jpeg_roundtrip(noisy, 30)
+    assert jp.shape == noisy.shape and not np.array_equal(jp, noisy)
+    cfg = EffectsConfig()
+    a = apply_effects(noisy, np.random.default_rng(5), cfg)
+    b = apply_effects(noisy, np.random.default_rng(5), cfg)
+    assert np.array_equal(a, b)
+
+
+def test_effects_config_checks_its_ranges():
+    with pytest.raises(ValueError, match="exposure"):
+        EffectsConfig(exposure=(1.5, 0.5))
+    with pytest.raises(ValueError, match="jpeg_quality"):
+        EffectsConfig(jpeg_quality=(0, 90))
