@@ -1,8 +1,9 @@
 """The paper's 100 tasks on the test loop (not the simulator): drive model with slip and
 odometry drift, the analytic oracle with noise and misses, a straight-line navigation
-stand-in at 0.5 m/s, no collisions or grasp physics. A task succeeds when the servo
-reports Done and the end effector, at the moment the fingers close (pick) or open
-(put), is within 10 mm (xy, true frame) of the true target.
+stand-in at 0.5 m/s, no grasp physics. A task succeeds when the servo reports Done, the
+end effector, at the moment the fingers close (pick) or open (put), is within 10 mm (xy,
+true frame) of the true target, and the base disc never overlapped a machine while
+servoing.
 
 Run: ``.venv/bin/python -m tests.servo.protocol_loop [--method exact|paper] [--noise 3]
 [--miss 0.3] [--slip 0.1] [--seed 0]``.
@@ -18,6 +19,7 @@ import numpy as np
 
 from detservo.geometry.planar import compose
 from detservo.servo.api import VisualServo
+from detservo.servo.collision import min_clearance
 from detservo.servo.drive import DriveNoise
 from detservo.servo.kinematics import end_effector_in_base
 from detservo.servo.robot import load_robot
@@ -110,7 +112,17 @@ def run(method="exact", noise=3.0, miss=0.3, slip=0.1, seed=0):
                     p = true_pose[:2] + np.array([c * ee[0] - sn * ee[1], sn * ee[0] + c * ee[1]])
                     err = float(np.linalg.norm(p - truth[:2]))
                     break
-            ok = bool(outs[-1].success) and err < 0.01
+            # base clearance to every machine while servoing (the navigation stand-in
+            # drives straight lines through anything, so Search is left out)
+            clear = min(
+                (
+                    min_clearance(tuple(tp), robot.base.drive.radius, MACHINES.values())
+                    for o, (tp, _, _) in zip(outs, states, strict=True)
+                    if o.state != "Search"
+                ),
+                default=math.inf,
+            )
+            ok = bool(outs[-1].success) and err < 0.01 and clear > 0
             rows.append(
                 {
                     "start": si,
@@ -118,6 +130,7 @@ def run(method="exact", noise=3.0, miss=0.3, slip=0.1, seed=0):
                     "success": ok,
                     "time_s": outs[-1].t,
                     "error_mm": 1e3 * err,
+                    "clearance_m": clear,
                     "state": outs[-1].state,
                     "reason": outs[-1].reason,
                 }
@@ -147,6 +160,11 @@ def main(argv=None):
             f"| {kind} | {len(sel)} | {sum(r['success'] for r in sel)} | {np.mean(t):.1f} "
             f"| {np.median(t):.1f} | {np.median(e):.1f} | {np.max(e):.1f} |"
         )
+    clear = [r["clearance_m"] for r in rows]
+    print(
+        f"collisions while servoing: {sum(c <= 0 for c in clear)}; "
+        f"smallest base clearance {1e3 * min(clear):.0f} mm"
+    )
     for r in rows:
         if not r["success"]:
             print(
