@@ -19,6 +19,7 @@ primitive's bottom face, z up (the DESIGN.md object-frame convention), a colour
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -75,7 +76,7 @@ class Cylinder:
     height: float
     colour: tuple[float, float, float]
     instance: int = 0
-    segments: int = 24  # mantle segments over the visible half
+    segments: int = 20  # at most this many mantle segments over the visible half
 
 
 @dataclass
@@ -141,48 +142,85 @@ def _box_faces(box: Box, eye: np.ndarray) -> list[Face]:
     return out
 
 
+SAGITTA_PX = 0.4
+"""Largest gap (px) between a mantle chord and the true circle, when a focal length is given."""
+
+
 def _mantle_segments(cyl: Cylinder, distance: float, focal: float | None) -> int:
-    """Segments over the visible half of the mantle: at most ``cyl.segments``, at least 4."""
+    """Segments over the visible half of the mantle: at most ``cyl.segments``, at least 2.
+
+    With the focal length f (px), the radius in the image is r_px = f r / distance
+    and a chord over dphi deviates by r_px (1 - cos(dphi/2)); the count keeps that
+    under :data:`SAGITTA_PX`.
+    """
     if focal is None:
-        return max(4, int(cyl.segments))
+        return max(2, int(cyl.segments))
     r_px = focal * cyl.radius / max(distance, 1e-6)
-    if r_px <= 0.25:
-        return 4
-    half_step = np.arccos(1.0 - 0.25 / r_px)
-    return int(np.clip(np.ceil(np.pi / (2.0 * half_step)), 4, max(4, cyl.segments)))
+    if r_px <= SAGITTA_PX:
+        return 2
+    half_step = math.acos(max(-1.0, 1.0 - SAGITTA_PX / r_px))
+    return int(min(max(2, cyl.segments), max(2, math.ceil(math.pi / (2.0 * half_step)))))
 
 
-def _cylinder_faces(cyl: Cylinder, eye: np.ndarray, focal: float | None = None) -> list[Face]:
+_STEPS = np.arange(256, dtype=float)
+
+
+def cylinder_geometry(
+    cyl: Cylinder, eye: np.ndarray, focal: float | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """The camera-facing faces of a cylinder as arrays (world frame).
+
+    Returns (quads (k, 4, 3), quad normals (k, 3), cap polygon (n, 3) or None,
+    cap normal (3,) or None): the mantle segments between the two tangent
+    generators, and the top or bottom disc when the camera sees it.
+    """
     T = cyl.T_world
     R = T[:3, :3]
     e = R.T @ (eye - T[:3, 3])  # camera centre in the cylinder frame
     r, h = cyl.radius, cyl.height
-    rho = float(np.hypot(e[0], e[1]))
-    m = _mantle_segments(cyl, float(np.linalg.norm(e)), focal)
+    rho = math.hypot(e[0], e[1])
+    m = _mantle_segments(cyl, math.sqrt(rho * rho + e[2] * e[2]), focal)
     if rho > r * (1 + 1e-9):
-        phi = float(np.arctan2(e[1], e[0]))
-        alpha = float(np.arccos(r / rho))  # tangent points at phi +- alpha
-        front = np.linspace(phi - alpha, phi + alpha, m + 1)
-        back = np.linspace(phi + alpha, phi - alpha + 2 * np.pi, m + 1)[1:-1]
+        phi = math.atan2(e[1], e[0])
+        alpha = math.acos(r / rho)  # tangent points at phi +- alpha
+        front = (phi - alpha) + (2 * alpha / m) * _STEPS[: m + 1]
+        back = (phi + alpha) + ((2 * math.pi - 2 * alpha) / m) * _STEPS[1:m]
         ring = np.concatenate([front, back])
         i0 = np.arange(m)
         i1 = i0 + 1
+        mid = ring[:m] + alpha / m
     else:  # camera within the radius: uniform tessellation, cull per face
-        ring = np.linspace(0.0, 2 * np.pi, 2 * m, endpoint=False)
-        i0 = np.arange(len(ring))
-        i1 = (i0 + 1) % len(ring)
+        ring = (math.pi / m) * _STEPS[: 2 * m]
+        i0 = np.arange(2 * m)
+        i1 = (i0 + 1) % (2 * m)
+        mid = ring + math.pi / (2 * m)
     c, s = np.cos(ring), np.sin(ring)
-    bottom = np.stack([r * c, r * s, np.zeros_like(c)], axis=1) @ R.T + T[:3, 3]
+    local = np.empty((len(ring), 3))
+    local[:, 0] = r * c
+    local[:, 1] = r * s
+    local[:, 2] = 0.0
+    bottom = local @ R.T + T[:3, 3]
     top = bottom + h * R[:, 2]
-    mid = ring[i0] + 0.5 * np.mod(ring[i1] - ring[i0], 2 * np.pi)
-    normals = np.stack([np.cos(mid), np.sin(mid), np.zeros_like(mid)], axis=1) @ R.T
-    quads = np.stack([bottom[i0], bottom[i1], top[i1], top[i0]], axis=1)  # (m, 4, 3)
-    facing = np.einsum("ij,ij->i", normals, eye - bottom[i0]) > 0
-    faces = [Face(quads[k], normals[k], cyl.colour, cyl.instance) for k in np.flatnonzero(facing)]
+    nl = np.zeros((len(mid), 3))
+    nl[:, 0] = np.cos(mid)
+    nl[:, 1] = np.sin(mid)
+    normals = nl @ R.T
+    if rho <= r * (1 + 1e-9):
+        keep = np.einsum("ij,ij->i", normals, eye - bottom[i0]) > 0
+        i0, i1, normals = i0[keep], i1[keep], normals[keep]
+    quads = np.stack([bottom[i0], bottom[i1], top[i1], top[i0]], axis=1)  # (k, 4, 3)
     if e[2] > h:
-        faces.append(Face(top, R[:, 2].copy(), cyl.colour, cyl.instance))
-    elif e[2] < 0:
-        faces.append(Face(bottom[::-1].copy(), -R[:, 2], cyl.colour, cyl.instance))
+        return quads, normals, top, R[:, 2].copy()
+    if e[2] < 0:
+        return quads, normals, bottom[::-1].copy(), -R[:, 2]
+    return quads, normals, None, None
+
+
+def _cylinder_faces(cyl: Cylinder, eye: np.ndarray, focal: float | None = None) -> list[Face]:
+    quads, normals, cap, cap_normal = cylinder_geometry(cyl, eye, focal)
+    faces = [Face(quads[k], normals[k], cyl.colour, cyl.instance) for k in range(len(quads))]
+    if cap is not None:
+        faces.append(Face(cap, cap_normal, cyl.colour, cyl.instance))
     return faces
 
 

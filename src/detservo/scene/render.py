@@ -30,7 +30,15 @@ import cv2
 import numpy as np
 
 from detservo.geometry.camera import Camera
-from detservo.scene.primitives import BOX_FACES, BOX_NORMALS, Box, faces_of, primitive_points
+from detservo.scene.primitives import (
+    BOX_FACES,
+    BOX_NORMALS,
+    Box,
+    Cylinder,
+    cylinder_geometry,
+    faces_of,
+    primitive_points,
+)
 from detservo.scene.raster import NEAR, ZBuffer
 from detservo.scene.world import World
 
@@ -164,6 +172,19 @@ def _render_pinhole(world, camera, settings, width, height, cx, cy, offset) -> R
             )
     for i in np.flatnonzero(visible[nb:]):
         prim = comp.others[i]
+        if isinstance(prim, Cylinder):
+            quads, normals, cap, cap_normal = cylinder_geometry(prim, eye, camera.fx)
+            colour = np.asarray(prim.colour)
+            if len(quads):
+                quads_cam = quads @ R.T + t
+                normals_cam = normals @ R.T
+                shades = ambient + (1.0 - ambient) * np.maximum(0.0, normals @ light)
+                for k in range(len(quads)):
+                    emit(quads_cam[k], normals_cam[k], shades[k] * colour, prim.instance)
+            if cap is not None:
+                sh = ambient + (1.0 - ambient) * max(0.0, float(cap_normal @ light))
+                emit(cap @ R.T + t, R @ cap_normal, sh * colour, prim.instance)
+            continue
         for face in faces_of(prim, eye, camera.fx):
             P = face.vertices @ R.T + t
             sh = ambient + (1.0 - ambient) * max(0.0, float(face.normal @ light))

@@ -251,9 +251,9 @@ def sample_scene(
             ]
             world.add("robot", f"robot{k}", T, (0.45, 0.45, 0.7), parts)
     for k in range(int(rng.integers(scene_cfg.distractors[0], scene_cfg.distractors[1] + 1))):
-        near = rng.random() < 0.3
-        if near:  # something between the camera and the target, low or to the side
-            a = rng.uniform(0.2, 0.8)
+        near = rng.random() < 0.25
+        if near:  # a small thing between the camera and the target: a partial occluder
+            a = rng.uniform(0.3, 0.8)
             q = eye[:2] + a * (p[:2] - eye[:2]) + rng.normal(0, 0.1, 2)
             z = float(rng.uniform(0.0, 0.8))
         else:
@@ -263,7 +263,7 @@ def sample_scene(
             continue
         colour = tuple(rng.uniform(0.05, 0.95, 3))
         T = make_T(rot_z(float(rng.uniform(-np.pi, np.pi))), (q[0], q[1], z))
-        size = tuple(rng.uniform(0.03, 0.3, 3)) if near else tuple(rng.uniform(0.1, 0.6, 3))
+        size = tuple(rng.uniform(0.02, 0.12, 3)) if near else tuple(rng.uniform(0.1, 0.6, 3))
         if rng.random() < 0.5:
             prim = Box(T, size, colour)
         else:

@@ -218,7 +218,6 @@ def add_machine(
     half = MPS_LENGTH_X / 2
     parts: list[Primitive] = [
         Box(at(0, 0, 0), (MPS_LENGTH_X, MPS_WIDTH_Y, CABINET_TOP), body),
-        Box(at(0, 0, 0.78), (MPS_LENGTH_X + 0.004, MPS_WIDTH_Y + 0.004, 0.05), team_c),
         Box(
             at(0, 0, CABINET_TOP),
             (MPS_LENGTH_X, 0.08, BELT_TOP - BELT_THICKNESS - CABINET_TOP),
@@ -238,6 +237,16 @@ def add_machine(
                 (MPS_LENGTH_X, RAIL_THICKNESS, RAIL_TOP - BELT_TOP + BELT_THICKNESS),
                 alu,
             )
+        )
+    # a team-coloured band round the cabinet, as plates just in front of its faces
+    for k in range(4):
+        a = k * np.pi / 2
+        n_local = np.array([np.cos(a), np.sin(a), 0.0])
+        reach = (MPS_LENGTH_X if k % 2 == 0 else MPS_WIDTH_Y) / 2 + 0.001
+        length = MPS_WIDTH_Y if k % 2 == 0 else MPS_LENGTH_X
+        R_face = rot_z(a) @ np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+        parts.append(
+            Plate(T @ make_T(R_face, n_local * reach + [0, 0, 0.805]), (length, 0.05), team_c)
         )
     # the processing unit above the belt, on two posts, and the signal tower
     parts.append(Box(at(0, 0, 0.99), (0.16, 0.62, 0.13), jit((0.45, 0.46, 0.49))))
