@@ -15,7 +15,7 @@ from detservo.scene.effects import (
 )
 from detservo.scene.layout import build_world, load_layout
 from detservo.scene.render import render
-from detservo.scene.sampling import SceneConfig, ViewConfig, sample_scene
+from detservo.scene.sampling import SceneConfig, ViewConfig, relative_yaw, sample_scene
 from detservo.scene.world import BELT_TOP, machine_input_point
 
 
@@ -54,6 +54,14 @@ def test_sampled_views_follow_the_config_and_the_seed():
         s = sample_scene(np.random.default_rng(i), layouts, paper_camera(), SceneConfig(), view)
         assert view.distance[0] - 1e-9 <= s.meta["distance"] <= view.distance[1] + 1e-9
         assert view.height[0] <= s.camera.position[2] <= view.height[1]
+        # the camera stands within the bearing of the face normal and looks at the face
+        T_m = {(lay.name, m.name): m for lay in layouts for m in lay.machines}[
+            (s.meta["layout"], s.meta["machine"])
+        ]
+        n = np.array([np.cos(T_m.yaw), np.sin(T_m.yaw), 0.0]) * (
+            -1 if s.meta["side"] == "output" else 1
+        )
+        assert relative_yaw(s.camera.T_world_camera, n) <= view.relative_yaw + 1e-9
     a = sample_scene(np.random.default_rng(99), layouts, paper_camera(), SceneConfig(), view)
     b = sample_scene(np.random.default_rng(99), layouts, paper_camera(), SceneConfig(), view)
     ra, rb = render(a.world, a.camera, a.settings), render(b.world, b.camera, b.settings)

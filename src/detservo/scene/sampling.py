@@ -11,7 +11,8 @@ sees its target during a task:
   horizontal distance d (log-uniform), the bearing beta (uniform in +-bearing)
   and the height drawn around belt height;
 - the orientation: z axis towards the target, then turned so that the target
-  appears at a pixel drawn from the central part of the image, plus a small roll.
+  appears at a pixel drawn from the central part of the image, plus a small roll;
+  the optical axis stays within ``relative_yaw`` of the inward face normal.
 
 Everything is drawn from the generator passed in: the same state, the same scene.
 """
@@ -38,6 +39,7 @@ class ViewConfig:
     height: tuple[float, float] = (0.87, 1.02)  # m, camera centre above the floor
     target_region: float = 0.7  # the target appears in the central fraction of the image
     roll: float = 0.05  # rad
+    relative_yaw: float = 0.785  # rad, most the optical axis turns away from the face normal
 
     def __post_init__(self):
         if not 0 < self.distance[0] <= self.distance[1]:
@@ -101,6 +103,13 @@ def _inside_machine(p_xy, poses, margin) -> bool:
         ):
             return True
     return False
+
+
+def relative_yaw(T_world_camera: np.ndarray, face_normal: np.ndarray) -> float:
+    """Angle (rad) in the floor plane between the optical axis and the inward face normal."""
+    z = T_world_camera[:3, 2]
+    a = np.arctan2(z[1], z[0]) - np.arctan2(-face_normal[1], -face_normal[0])
+    return float(abs((a + np.pi) % (2 * np.pi) - np.pi))
 
 
 def _aim(eye, target, u, v, camera: Camera, roll: float) -> np.ndarray:
@@ -189,9 +198,14 @@ def sample_scene(
         ):
             break
     region = view_cfg.target_region
-    u = camera.cx + rng.uniform(-0.5, 0.5) * region * camera.width
-    v = camera.cy + rng.uniform(-0.5, 0.5) * region * camera.height
-    T_wc = _aim(eye, p, u, v, camera, float(rng.uniform(-view_cfg.roll, view_cfg.roll)))
+    roll = float(rng.uniform(-view_cfg.roll, view_cfg.roll))
+    for attempt in range(max_tries):
+        shrink = 1.0 - attempt / max_tries  # fall back towards a centred target
+        u = camera.cx + rng.uniform(-0.5, 0.5) * region * shrink * camera.width
+        v = camera.cy + rng.uniform(-0.5, 0.5) * region * shrink * camera.height
+        T_wc = _aim(eye, p, u, v, camera, roll)
+        if relative_yaw(T_wc, n_face) <= view_cfg.relative_yaw:
+            break
     cam = camera.with_pose(T_wc)
 
     # extra machines, away from the camera and the others
