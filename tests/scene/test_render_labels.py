@@ -183,3 +183,15 @@ def test_render_is_deterministic_and_shapes_are_right():
     assert empty.any()
     assert np.array_equal(a.rgb[empty], bg[empty])
     assert np.all(a.depth[empty] == 0) and np.all(a.depth[~empty] > 0)
+
+
+def test_moving_an_object_moves_its_pixels_and_label():
+    world = World()
+    wp = add_workpiece(world, make_T(t=(0.5, 0.0, 0.9)), "red", ("orange",))
+    cam = paper_camera(look_at([0.0, 0.0, 0.95], [0.5, 0.0, 0.91]))
+    before = compute_labels(render(world, cam), world)[0].box
+    world.move(wp.instance, make_T(t=(0.5, 0.06, 0.9)))
+    after = compute_labels(render(world, cam), world)[0]
+    want = projected_box(cam.to_record(), surface_points(wp.to_record(), "workpiece"))
+    assert np.abs(after.box - want).max() <= 1.0
+    assert after.box[0] < before[0] - 50  # +y is to the camera's left

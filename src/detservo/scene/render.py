@@ -102,12 +102,12 @@ class _Compiled:
             orad.append(np.linalg.norm(pts - c, axis=1).max())
         self.centres = np.concatenate([centres, np.array(oc).reshape(-1, 3)])
         self.radii = np.concatenate([radii, np.array(orad)])
-        self.size = len(prims)
+        self.version = world.version
 
 
 def _compiled(world: World) -> _Compiled:
     c = getattr(world, "_compiled_cache", None)
-    if c is None or c.size != len(world.primitives):
+    if c is None or c.version != world.version:
         c = _Compiled(world)
         world._compiled_cache = c
     return c

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from detservo.geometry.transforms import make_T, planar_pose, rot_z
+from detservo.geometry.transforms import invert, make_T, planar_pose, rot_z
 from detservo.scene.primitives import Box, Cylinder, Plate, Primitive
 
 LABEL_CLASSES = ("workpiece", "conveyor", "slide")
@@ -106,8 +106,10 @@ class World:
     def __init__(self):
         self.objects: dict[int, SceneObject] = {}
         self.primitives: list[Primitive] = []
+        self.version = 0  # bumped on every change; the renderer's cached arrays follow it
 
     def add(self, kind, name, T_world_object, size, primitives, facing=None) -> SceneObject:
+        self.version += 1
         inst = len(self.objects) + 1
         for p in primitives:
             p.instance = inst
@@ -123,6 +125,25 @@ class World:
         self.objects[inst] = obj
         self.primitives.extend(primitives)
         return obj
+
+    def move(self, instance: int, T_world_object: np.ndarray) -> None:
+        """Move object ``instance`` rigidly to the new pose ``T_world_object``.
+
+        Every primitive gets ``T_new @ T_old^-1 @ T_world_primitive``; the facing
+        normal turns with it.
+        """
+        obj = self.objects[instance]
+        T_new = np.asarray(T_world_object, float)
+        delta = T_new @ invert(obj.T_world_object)
+        for p in obj.primitives:
+            p.T_world = delta @ p.T_world
+            for cache in ("_vertices", "_bounds"):
+                if getattr(p, cache, None) is not None:
+                    object.__setattr__(p, cache, None)
+        if obj.facing is not None:
+            obj.facing = delta[:3, :3] @ obj.facing
+        obj.T_world_object = T_new
+        self.version += 1
 
     def labelled_instances(self) -> set[int]:
         return {i for i, o in self.objects.items() if o.kind in LABEL_CLASSES}
