@@ -7,8 +7,10 @@ primitive's bottom face, z up (the DESIGN.md object-frame convention), a colour
 - :class:`Box`: x in [-sx/2, sx/2], y in [-sy/2, sy/2], z in [0, sz].
 - :class:`Cylinder`: x^2 + y^2 <= r^2, z in [0, h]. Tessellated per view so that
   the two silhouette generators (the lines where view rays graze the mantle) are
-  polygon edges: the outline is exact, only the mantle's interior is a polygon
-  (depth error at most r (1 - cos(dphi/2)), about 0.1 mm for a workpiece).
+  polygon edges: the outline is exact, only the mantle's interior is a polygon.
+  Its chords over dphi deviate from the circle by r (1 - cos(dphi/2)); the
+  segment count keeps that under 0.4 px in the image (for a workpiece within
+  1.5 m, under 1 mm in depth).
 - :class:`Plate`: a one-sided rectangle x in [-sx/2, sx/2], y in [-sy/2, sy/2] at
   z = 0, seen from +z, optionally textured: texture column = (x/sx + 1/2) W,
   row = (1/2 - y/sy) H.
