@@ -106,3 +106,40 @@ def test_cli_writes_a_dataset_and_rejects_a_misspelt_key(tmp_path, capsys):
     )
     err = capsys.readouterr().err
     assert "view.distnce" in err and str(bad) in err
+
+
+def test_a_killed_run_leaves_no_dataset_at_out(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "ds"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "detservo.cli",
+            "data",
+            "synth",
+            "--out",
+            str(out),
+            "--n",
+            "500",
+            "--workers",
+            "1",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while not list(tmp_path.glob(".ds.tmp-*/images/*/*.jpg")) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert list(tmp_path.glob(".ds.tmp-*/images/*/*.jpg")), "the run wrote no image in 60 s"
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert not out.exists()
