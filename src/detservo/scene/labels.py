@@ -13,6 +13,10 @@ For each labelled object (kinds workpiece, conveyor, slide) seen in a render:
   objects are convex); silhouette parts outside the image count by their area;
 - ``truncated``: the silhouette reaches past the image border.
 
+With lens distortion the renderer draws a larger undistorted canvas first;
+visibility is then counted there (occlusion only, not the image border), the box
+and the border test in the distorted image.
+
 A conveyor or slide label exists only for the end that faces the camera: the
 camera centre must lie on the outer side of the machine face (``facing``).
 Objects under ``min_visibility`` get no label; their pixels stay in the image.
