@@ -1,6 +1,7 @@
 """The paper's 100 tasks on the test loop (not the simulator): drive model with slip and
-odometry drift, the analytic oracle with noise and misses, a straight-line navigation
-stand-in at 0.5 m/s, no grasp physics. A task succeeds when the servo reports Done, the
+odometry drift, the analytic oracle with noise and misses, the navigation stand-in
+(``servo/navigation.py``: 0.6 m/s, 1 rad/s, arrival scatter 3 cm / 0.03 rad), no grasp
+physics. A task succeeds when the servo reports Done, the
 end effector, at the moment the fingers close (pick) or open (put), is within 10 mm (xy,
 true frame) of the true target, and the base disc never overlapped a machine while
 servoing.
@@ -22,6 +23,7 @@ from detservo.servo.api import VisualServo
 from detservo.servo.collision import min_clearance
 from detservo.servo.drive import DriveNoise
 from detservo.servo.kinematics import end_effector_in_base
+from detservo.servo.navigation import NavConfig, NavigationStandIn
 from detservo.servo.robot import load_robot
 
 from .servo_loop import Oracle, box_corners_world, cylinder_world, run_drive_loop
@@ -102,7 +104,8 @@ def run(method="exact", noise=3.0, miss=0.3, slip=0.1, seed=0):
                 seed=s,
             )
             drive = DriveNoise(slip=slip, odom_scale=(0.01, 0.01, 0.01))
-            outs, states = run_drive_loop(sv, oracle, start, drive, seed=s, t_max=90.0)
+            nav = NavigationStandIn(NavConfig(), seed=s)
+            outs, states = run_drive_loop(sv, oracle, start, drive, seed=s, t_max=90.0, nav=nav)
             step = "close" if task.startswith("pick") else "open"
             err = math.nan
             for o, (true_pose, _, grip) in zip(outs, states, strict=True):

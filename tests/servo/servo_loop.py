@@ -132,22 +132,34 @@ def box_corners_world(T_odom_machine, x_range, y_range, z_range):
 
 
 def run_drive_loop(
-    servo: VisualServo, oracle: Oracle, start_pose, noise, seed=0, t_max=60.0, dt=1 / 15
+    servo: VisualServo,
+    oracle: Oracle,
+    start_pose,
+    noise,
+    seed=0,
+    t_max=60.0,
+    dt=1 / 15,
+    nav=None,
 ):
     """As run_loop, but the base is the drive model (ramps, slip, odometry drift): the
-    servo sees odometry, the oracle the true pose. Navigation (Search) moves the
-    odometry pose towards the goal and the true pose by the same step. Returns
+    servo sees odometry, the oracle the true pose. Navigation (Search): with ``nav`` (a
+    NavigationStandIn) its run from the odometry pose to the goal, else a straight line
+    at 0.5 m/s that arrives exactly; the true pose moves by the same steps. Returns
     (outputs, [(true pose, odom pose, gripper position) per cycle])."""
     from detservo.servo.drive import OmniBase
+
+    def wrap(a):
+        return (a + math.pi) % (2 * math.pi) - math.pi
 
     base = OmniBase(servo.robot.base.drive, tuple(start_pose), noise, seed=seed)
     grip = GripperAxes(servo.robot.gripper, t=0.0)
     outs, states = [], []
     t = 0.0
+    run, run_t0, run_goal, status = None, 0.0, None, "active"
     while t < t_max:
         g = grip.position
         dets = oracle(T_odom_camera(base.pose, g, servo.robot))
-        out = servo.step(t, base.odometry, g, detections=dets)
+        out = servo.step(t, base.odometry, g, detections=dets, nav_status=status)
         outs.append(out)
         states.append((np.array(base.pose), np.array(base.odometry), g.copy()))
         if out.finished:
@@ -156,17 +168,24 @@ def run_drive_loop(
             grip.set_target(out.gripper_target, t)
         if out.nav_goal is not None:
             odom = np.array(base.odometry)
-            d = np.array(out.nav_goal) - odom
-            d[2] = (d[2] + math.pi) % (2 * math.pi) - math.pi
-            dist = np.linalg.norm(d[:2])
-            step = d if dist < 1e-3 else min(1.0, 0.5 * dt / dist) * d
+            if nav is not None:
+                if run is None or run_goal != out.nav_goal:
+                    run, run_t0, run_goal = nav.plan(tuple(odom), out.nav_goal), t, out.nav_goal
+                step = np.array(run.pose_at(t + dt - run_t0)) - odom
+                status = run.status_at(t + dt - run_t0)
+            else:
+                d = np.array(out.nav_goal) - odom
+                d[2] = wrap(d[2])
+                dist = np.linalg.norm(d[:2])
+                step = d if dist < 1e-3 else min(1.0, 0.5 * dt / dist) * d
+            step[2] = wrap(step[2])
             new_true, new_odom = np.array(base.pose) + step, odom + step
-            new_true[2] = (new_true[2] + math.pi) % (2 * math.pi) - math.pi
-            new_odom[2] = (new_odom[2] + math.pi) % (2 * math.pi) - math.pi
+            new_true[2], new_odom[2] = wrap(new_true[2]), wrap(new_odom[2])
             base.set_pose(new_true, odom=new_odom)
             base.v[:] = 0.0
             base.command((0.0, 0.0, 0.0))
         else:
+            run, status = None, "active"
             base.command(out.base_velocity)
             base.advance(dt)
         t += dt
