@@ -1,0 +1,228 @@
+"""``detservo export``: checkpoint -> ONNX (opset 17, fixed input) + card, parity-checked.
+
+Steps: load the checkpoint; trace the graph (:mod:`detservo.export.graph`: ``ssd-raw``
+for SSD / SSDlite, ``torchvision-full`` otherwise) at the fixed input size; write the
+contract metadata into the ONNX file; run the ONNX model through the robot-side
+runtime and the torch model on the sample frames and compare
+(:mod:`detservo.export.parity`; a mismatch fails the export and leaves no file);
+write the card with the file's sha256.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import tempfile
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from detservo.errors import DetservoError
+from detservo.export.card import CARD_FORMAT, card_path, onnx_metadata, sha256_file, write_card
+
+OPSET = 17
+ROBOT_SCORE_THRESHOLD = 0.25
+PARITY_FLOOR = 0.01
+
+
+def sample_frames(
+    source: str | Path | None, n: int = 8, seed: int = 0, size=(640, 480)
+) -> list[np.ndarray]:
+    """RGB frames for the parity check: images of a folder / canonical dataset, else seeded noise."""
+    if source is None:
+        rng = np.random.default_rng(seed)
+        w, h = size
+        return [rng.integers(0, 256, (h, w, 3), dtype=np.uint8) for _ in range(n)]
+    return [img for _, img in list_images(source, limit=n)]
+
+
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".webp")
+
+
+def list_images(source: str | Path, limit: int | None = None):
+    """(path, RGB image) of the images under ``source`` (a file or folder, sorted, recursive)."""
+    from detservo.datasets.imageio import read_rgb
+
+    source = Path(source)
+    if source.is_file():
+        paths = [source]
+    elif source.is_dir():
+        paths = sorted(p for p in source.rglob("*") if p.suffix.lower() in IMAGE_SUFFIXES)
+    else:
+        raise DetservoError("image source not found", where=source)
+    if not paths:
+        raise DetservoError("no images found", where=source)
+    for p in paths[:limit]:
+        yield p, read_rgb(p)
+
+
+def graph_input_size(model, ck: dict[str, Any], frames: list[np.ndarray]) -> tuple[int, int]:
+    """(width, height) of the graph input: SSD's fixed square, else what torchvision's
+    resize makes of the sample frames (s = min(min_size / min(h, w), max_size / max(h, w)))."""
+    from detservo.export.graph import is_ssd
+
+    if is_ssd(model):
+        h, w = model.transform.fixed_size[1], model.transform.fixed_size[0]
+        return int(w), int(h)
+    shapes = {f.shape[:2] for f in frames}
+    if len(shapes) != 1:
+        raise DetservoError(
+            f"sample frames have several sizes {sorted(shapes)}; the fixed-size export needs one"
+        )
+    h0, w0 = shapes.pop()
+    t = model.transform
+    s = min(t.min_size[-1] / min(h0, w0), t.max_size / max(h0, w0))
+    return int(np.floor(w0 * s)), int(np.floor(h0 * s))
+
+
+def build_card(ck, checkpoint, graph_kind, model, width, height, onnx_name) -> dict[str, Any]:
+    spec_classes = ck["spec"]["classes"]
+    classes = [
+        {"name": c["name"], "width": c.get("width"), "height": c.get("height")}
+        for c in spec_classes
+    ]
+    t = model.transform
+    nms = model.nms_thresh if hasattr(model, "nms_thresh") else model.roi_heads.nms_thresh
+    recipe = ck.get("recipe") or {}
+    return {
+        "format": CARD_FORMAT,
+        "name": Path(onnx_name).stem,
+        "onnx": Path(onnx_name).name,
+        "sha256": None,
+        "model_name": ck["model_name"],
+        "graph": graph_kind,
+        "opset": OPSET,
+        "input": {
+            "width": width,
+            "height": height,
+            "layout": "NCHW" if graph_kind == "ssd-raw" else "CHW",
+            "dtype": "float32",
+            "colour": "RGB",
+            "scale": 1 / 255,
+            "resize": "stretch to width x height, bilinear, half-pixel centres",
+            "mean": [float(v) for v in t.image_mean],
+            "std": [float(v) for v in t.image_std],
+            "normalisation_in_graph": True,
+        },
+        "classes": classes,
+        "postprocess": {
+            "score_threshold": ROBOT_SCORE_THRESHOLD,
+            "nms_iou": float(nms),
+            "topk_candidates": int(getattr(model, "topk_candidates", 0)) or None,
+            "max_detections": int(recipe.get("max_detections", 100)),
+            "where": "numpy (detservo.export.runtime)"
+            if graph_kind == "ssd-raw"
+            else "in the graph",
+        },
+        "eval": None,
+        "speed": None,
+        "parity": None,
+        "provenance": {
+            "checkpoint": str(checkpoint),
+            "checkpoint_sha256": sha256_file(checkpoint),
+            "epoch": ck.get("epoch"),
+            "best_map50": ck.get("best_map"),
+            "annotations_hash": ck.get("annotations_hash"),
+            "dataset": ck["spec"].get("name"),
+            "recipe": recipe,
+            "exported": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        },
+    }
+
+
+def trace_to_onnx(model, graph_kind: str, width: int, height: int, path: Path) -> None:
+    import torch
+
+    from detservo.export.graph import FullGraph, SSDRawGraph
+
+    if graph_kind == "ssd-raw":
+        module = SSDRawGraph(model, height, width).eval()
+        example = torch.rand(1, 3, height, width, generator=torch.Generator().manual_seed(0))
+        outputs = ["boxes", "scores"]
+    else:
+        module = FullGraph(model).eval()
+        example = torch.rand(3, height, width, generator=torch.Generator().manual_seed(0))
+        outputs = ["boxes", "labels", "scores"]
+    with warnings.catch_warnings(), torch.no_grad():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(
+            module,
+            (example,),
+            str(path),
+            dynamo=False,
+            opset_version=OPSET,
+            input_names=["images"],
+            output_names=outputs,
+        )
+
+
+def add_metadata(path: Path, metadata: dict[str, str]) -> None:
+    import onnx
+
+    m = onnx.load(str(path))
+    del m.metadata_props[:]
+    for k, v in metadata.items():
+        entry = m.metadata_props.add()
+        entry.key, entry.value = k, v
+    m.producer_name = "detservo"
+    onnx.save(m, str(path))
+
+
+def check_parity(model, onnx_path: Path, card: dict, frames: list[np.ndarray]):
+    from detservo.export.parity import ParityResult, compare_detections
+    from detservo.export.runtime import OnnxModel
+    from detservo.export.torch_model import torch_detect
+    from detservo.training.registry import set_inference_limits
+
+    cap = card["postprocess"]["max_detections"]
+    set_inference_limits(model, PARITY_FLOOR, cap)
+    runtime = OnnxModel(onnx_path, card=card, score_threshold=PARITY_FLOOR)
+    n = 0
+    box = score = 0.0
+    for k, frame in enumerate(frames):
+        a = torch_detect(model, frame)
+        b = runtime(frame)
+        m, bd, sd = compare_detections(a, b, PARITY_FLOOR, cap, where=f"sample frame {k}")
+        n, box, score = n + m, max(box, bd), max(score, sd)
+    return ParityResult(len(frames), n, box, score)
+
+
+def export_checkpoint(
+    checkpoint: str | Path,
+    out: str | Path,
+    samples: str | Path | None = None,
+    overwrite: bool = True,
+) -> dict[str, Any]:
+    """Export ``checkpoint`` to ``out`` (NAME.onnx) and its card NAME.json; returns the card."""
+    import shutil
+
+    from detservo.export.graph import is_ssd
+    from detservo.export.torch_model import load_torch_model
+
+    out = Path(out)
+    if out.suffix != ".onnx":
+        raise DetservoError("the output must be a .onnx path", where=out)
+    if out.exists() and not overwrite:
+        raise DetservoError("output exists", where=out)
+    model, ck = load_torch_model(checkpoint)
+    frames = sample_frames(samples)
+    graph_kind = "ssd-raw" if is_ssd(model) else "torchvision-full"
+    if graph_kind == "torchvision-full" and samples is None:
+        frames = sample_frames(None, size=(model.transform.max_size, model.transform.min_size[-1]))
+    width, height = graph_input_size(model, ck, frames)
+    card = build_card(ck, checkpoint, graph_kind, model, width, height, out.name)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=out.parent, prefix=f".{out.stem}-") as tmp:
+        tmp_onnx = Path(tmp) / out.name
+        trace_to_onnx(model, graph_kind, width, height, tmp_onnx)
+        add_metadata(tmp_onnx, onnx_metadata(card))
+        card["sha256"] = sha256_file(tmp_onnx)
+        parity = check_parity(model, tmp_onnx, card, frames)
+        card["parity"] = {
+            **parity.to_json(),
+            "samples": str(samples) if samples else "seeded noise frames",
+        }
+        shutil.move(str(tmp_onnx), out)
+    write_card(card_path(out), card)
+    return card

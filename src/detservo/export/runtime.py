@@ -1,0 +1,221 @@
+"""Running an exported model with onnxruntime: preprocessing, the session, postprocessing.
+
+numpy, OpenCV and onnxruntime only (the robot side runs this; no torch).
+
+Preprocessing (card ``input``): a frame (H0, W0, 3) uint8, BGR or RGB, becomes RGB
+float32 x / 255, resized to the input W x H by bilinear interpolation with
+half-pixel centres (``cv2.resize`` INTER_LINEAR on float32, what torchvision's
+``interpolate(..., mode="bilinear", align_corners=False)`` computes), then NCHW.
+Mean / std normalisation is inside the graph.
+
+Postprocessing maps boxes from input pixels back to the frame:
+x0 = x * W0 / W, y0 = y * H0 / H.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from detservo.errors import DetservoError
+from detservo.export.card import card_path, check_contract, read_card
+
+
+@dataclass
+class RawDetections:
+    """Detections of one frame: boxes (N, 4) xyxy frame pixels, class ids (N,), scores (N,)."""
+
+    boxes: np.ndarray
+    class_ids: np.ndarray
+    scores: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.scores)
+
+
+def box_iou_one(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """IoU of one xyxy box with each of ``boxes``: |A n B| / (|A| + |B| - |A n B|)."""
+    w = np.clip(np.minimum(box[2], boxes[:, 2]) - np.maximum(box[0], boxes[:, 0]), 0, None)
+    h = np.clip(np.minimum(box[3], boxes[:, 3]) - np.maximum(box[1], boxes[:, 1]), 0, None)
+    inter = w * h
+    area = (box[2] - box[0]) * (box[3] - box[1])
+    areas = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
+    union = area + areas - inter
+    return np.where(union > 0, inter / np.where(union > 0, union, 1), 0.0)
+
+
+def nms(boxes: np.ndarray, scores: np.ndarray, iou_threshold: float) -> np.ndarray:
+    """Greedy NMS: indices kept, by descending score; a box goes if IoU > threshold with a kept one."""
+    order = np.argsort(-scores, kind="stable")
+    keep = []
+    while order.size:
+        i = order[0]
+        keep.append(i)
+        if order.size == 1:
+            break
+        rest = order[1:]
+        order = rest[box_iou_one(boxes[i], boxes[rest]) <= iou_threshold]
+    return np.asarray(keep, dtype=np.int64)
+
+
+def batched_nms(boxes, scores, labels, iou_threshold: float) -> np.ndarray:
+    """NMS within each label; the kept indices over all labels, by descending score."""
+    keep = [
+        np.flatnonzero(labels == c)[nms(boxes[labels == c], scores[labels == c], iou_threshold)]
+        for c in np.unique(labels)
+    ]
+    if not keep:
+        return np.zeros(0, dtype=np.int64)
+    idx = np.concatenate(keep)
+    return idx[np.argsort(-scores[idx], kind="stable")]
+
+
+def ssd_postprocess(
+    boxes: np.ndarray,
+    scores: np.ndarray,
+    score_threshold: float,
+    nms_iou: float,
+    topk: int,
+    max_detections: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """torchvision's SSD postprocessing on the raw graph's outputs.
+
+    Per class c: the anchors with score > threshold, the top ``topk`` of them; then NMS
+    per class at ``nms_iou`` and the ``max_detections`` best over all classes.
+    """
+    all_boxes, all_scores, all_labels = [], [], []
+    for c in range(scores.shape[1]):
+        s = scores[:, c]
+        idx = np.flatnonzero(s > score_threshold)
+        if idx.size > topk:
+            idx = idx[np.argpartition(-s[idx], topk - 1)[:topk]]
+        all_boxes.append(boxes[idx])
+        all_scores.append(s[idx])
+        all_labels.append(np.full(idx.size, c, dtype=np.int64))
+    b = np.concatenate(all_boxes).astype(np.float64)
+    s = np.concatenate(all_scores).astype(np.float64)
+    lab = np.concatenate(all_labels)
+    keep = batched_nms(b, s, lab, nms_iou)[:max_detections]
+    return b[keep], lab[keep], s[keep]
+
+
+def session_options(threads: int | None):
+    import onnxruntime as ort
+
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = threads or os.cpu_count() or 1
+    so.inter_op_num_threads = 1
+    so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    return so
+
+
+class OnnxModel:
+    """An exported model and its card, contract checked at load.
+
+    ``__call__(frame, colour)`` -> :class:`RawDetections` in the frame's pixels.
+    ``score_threshold`` defaults to the card's (the robot default); evaluation passes a
+    low floor.
+    """
+
+    def __init__(
+        self,
+        onnx_path: str | Path,
+        card: str | Path | dict | None = None,
+        threads: int | None = None,
+        score_threshold: float | None = None,
+    ):
+        import onnxruntime as ort
+
+        self.path = Path(onnx_path)
+        if not self.path.is_file():
+            raise DetservoError("ONNX model not found", where=self.path)
+        self.card = card if isinstance(card, dict) else read_card(card or card_path(self.path))
+        try:
+            self.session = ort.InferenceSession(
+                str(self.path), session_options(threads), providers=["CPUExecutionProvider"]
+            )
+        except Exception as exc:  # onnxruntime raises its own exception types
+            first = (
+                str(exc).strip().splitlines()[0][:200] if str(exc).strip() else type(exc).__name__
+            )
+            raise DetservoError(
+                f"onnxruntime cannot load the model: {first}", where=self.path
+            ) from None
+        meta = self.session.get_modelmeta().custom_metadata_map
+        self.input = self.session.get_inputs()[0]
+        check_contract(self.card, self.path, meta, self.input.shape, where=self.path)
+        inp = self.card["input"]
+        self.width, self.height = int(inp["width"]), int(inp["height"])
+        self.scale = float(inp["scale"])
+        self.graph = self.card["graph"]
+        post = self.card["postprocess"]
+        self.score_threshold = float(
+            post["score_threshold"] if score_threshold is None else score_threshold
+        )
+        self.nms_iou = float(post["nms_iou"])
+        self.topk = int(post.get("topk_candidates") or 300)
+        self.max_detections = int(post["max_detections"])
+        self.classes = list(self.card["classes"])
+        self.threads = self.session.get_session_options().intra_op_num_threads
+
+    @property
+    def class_names(self) -> list[str]:
+        return [c["name"] for c in self.classes]
+
+    def preprocess(self, frame: np.ndarray, colour: str = "RGB") -> np.ndarray:
+        """(H0, W0, 3) uint8 frame -> the graph's float32 input (see module docstring)."""
+        frame = np.asarray(frame)
+        if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8:
+            raise DetservoError(
+                f"expected an H x W x 3 uint8 frame, got shape {frame.shape} {frame.dtype}"
+            )
+        if colour not in ("RGB", "BGR"):
+            raise DetservoError(f"colour must be 'RGB' or 'BGR', not {colour!r}")
+        x = frame.astype(np.float32) * np.float32(self.scale)
+        if colour == "BGR":
+            x = x[:, :, ::-1]
+        if x.shape[:2] != (self.height, self.width):
+            x = cv2.resize(x, (self.width, self.height), interpolation=cv2.INTER_LINEAR)
+        x = np.ascontiguousarray(x.transpose(2, 0, 1))
+        return x[None] if self.graph == "ssd-raw" else x
+
+    def run_graph(self, x: np.ndarray) -> list[np.ndarray]:
+        return self.session.run(None, {self.input.name: x})
+
+    def postprocess(self, outputs: list[np.ndarray], frame_shape) -> RawDetections:
+        if self.graph == "ssd-raw":
+            boxes, labels, scores = ssd_postprocess(
+                outputs[0],
+                outputs[1],
+                self.score_threshold,
+                self.nms_iou,
+                self.topk,
+                self.max_detections,
+            )
+        else:
+            boxes, labels, scores = outputs
+            keep = scores > self.score_threshold
+            boxes = boxes[keep].astype(np.float64)
+            labels = labels[keep].astype(np.int64) - 1  # background 0 in torchvision
+            scores = scores[keep].astype(np.float64)
+            boxes, labels, scores = (
+                boxes[: self.max_detections],
+                labels[: self.max_detections],
+                scores[: self.max_detections],
+            )
+        h0, w0 = frame_shape[:2]
+        scale = np.array([w0 / self.width, h0 / self.height] * 2)
+        return RawDetections(boxes.reshape(-1, 4) * scale, labels, scores)
+
+    def __call__(self, frame: np.ndarray, colour: str = "RGB") -> RawDetections:
+        return self.postprocess(self.run_graph(self.preprocess(frame, colour)), frame.shape)
+
+
+def load_onnx_model(path, **kw: Any) -> OnnxModel:
+    return OnnxModel(path, **kw)

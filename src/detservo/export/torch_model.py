@@ -1,0 +1,57 @@
+"""A trained checkpoint as a frame -> detections function (the reference the export is checked against)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from detservo.errors import DetservoError
+from detservo.export.runtime import RawDetections
+
+
+def load_torch_model(
+    checkpoint: str | Path, score_threshold: float | None = None, max_detections: int | None = None
+) -> tuple[torch.nn.Module, dict[str, Any]]:
+    """The eval-mode model of a checkpoint (ours: model_name, num_classes, input_size, spec)."""
+    from detservo.training.checkpoint import FORMAT, load_checkpoint, model_state
+    from detservo.training.registry import build_model, set_inference_limits
+
+    ck = load_checkpoint(checkpoint)
+    if ck.get("format") != FORMAT:
+        raise DetservoError(
+            "not a detservo checkpoint (needs model_name, num_classes, input_size, spec)",
+            where=checkpoint,
+        )
+    model = build_model(ck["model_name"], int(ck["num_classes"]), int(ck["input_size"]))
+    model.load_state_dict(model_state(ck))
+    model.eval()
+    recipe = ck.get("recipe") or {}
+    set_inference_limits(
+        model,
+        recipe.get("val_score_threshold", 0.001) if score_threshold is None else score_threshold,
+        recipe.get("max_detections", 100) if max_detections is None else max_detections,
+    )
+    return model, ck
+
+
+def class_names(ck: dict[str, Any]) -> list[str]:
+    return [c["name"] for c in ck["spec"]["classes"]]
+
+
+def frame_tensor(frame_rgb: np.ndarray) -> torch.Tensor:
+    """(H, W, 3) uint8 RGB -> (3, H, W) float32 in [0, 1]."""
+    return torch.from_numpy(np.ascontiguousarray(frame_rgb)).permute(2, 0, 1).float().div_(255.0)
+
+
+@torch.inference_mode()
+def torch_detect(model: torch.nn.Module, frame_rgb: np.ndarray) -> RawDetections:
+    """Detections of one RGB frame in its pixels; class ids 0-based (torchvision label - 1)."""
+    out = model([frame_tensor(frame_rgb)])[0]
+    return RawDetections(
+        out["boxes"].double().numpy().reshape(-1, 4),
+        out["labels"].numpy().astype(np.int64) - 1,
+        out["scores"].double().numpy(),
+    )
