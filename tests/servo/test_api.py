@@ -204,6 +204,8 @@ def test_frame_goes_through_the_detector_and_errors_are_clear():
     bare.start("pick:C-BS:output", C_BS, 0.0)
     with pytest.raises(DetservoError, match="no detector"):
         bare.step(0.0, (0, 0, 0), (0, 0, 0.03), frame="FRAME")
+    with pytest.raises(DetservoError, match="nav_status"):
+        bare.step(0.0, (0, 0, 0), (0, 0, 0.03), detections=[], nav_status="done")
     with pytest.raises(DetservoError, match="no task started"):
         VisualServo().step(0.0, (0, 0, 0), (0, 0, 0.03))
     odd = VisualServo(classes=[ObjectClass("person", 0.5, 1.7)])

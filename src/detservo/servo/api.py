@@ -208,6 +208,10 @@ class VisualServo:
     ) -> ServoOutput:
         """One control cycle. Give ``frame`` (run through the detector) or ``detections``."""
         seq = self._need_seq()
+        if nav_status not in ("active", "reached", "failed"):
+            raise DetservoError(
+                f"nav_status must be 'active', 'reached' or 'failed', got {nav_status!r}"
+            )
         t = float(t)
         pose = np.asarray(odom_pose, dtype=np.float64).reshape(-1)
         grip = np.asarray(gripper_position, dtype=np.float64).reshape(-1)
