@@ -72,7 +72,7 @@ tracking:                     # section 6
   slide_class: slide
   min_score: 0.0              # 1, the detector already applies its card's threshold
   conveyor_depth: 0.03        # m, the belt-end label is the last 0.03 m of the belt (scene world)
-  slide_depth: 0.03           # m, the slide label is its outer 0.03 m (scene world)
+  slide_depth: 0.0            # m, the slide label's sides are hidden by the slide walls: seen as a flat face
 
 targets:                      # section 7
   pick_z: 0.035               # m above the workpiece's bottom centre

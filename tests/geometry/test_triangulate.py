@@ -190,3 +190,29 @@ def test_exact_face_box_with_depth_recovers_bottom_centre(yaw_deg, bearing_deg):
     paper = triangulate(box, K, w, h, method="paper", alpha=alpha, depth=d)
     if abs(yaw_deg - bearing_deg) >= 25:  # the side face shows: the flat-segment model misreads it
         assert np.linalg.norm(paper - truth) > 0.01
+
+
+def test_against_rendered_ground_truth():
+    """The renderer's label boxes (pixel-quantised, partly hidden by the machine's own
+    parts) on a small grid: "exact" is within a few mm near the object, and clearly beats
+    the paper's flat-segment model on the turned belt end."""
+    for kind, bound in (("workpiece", 0.002), ("conveyor", 0.015)):
+        obj, cases, _ = study.rendered_cases(
+            kind, distances=(0.2, 0.3), bearings_deg=[-10, 10], yaws_deg=[-30, 30], drops=(0.0305,)
+        )
+        assert len(cases) == 4
+        for truth, box, yaw, _d in cases:
+            kw = {"alpha": yaw, "shape": obj.shape, "depth": obj.depth}
+            exact = triangulate(
+                box,
+                K,
+                obj.width,
+                obj.height,
+                method="exact",
+                use_top_edge=obj.shape == "cylinder",
+                **kw,
+            )
+            paper = triangulate(box, K, obj.width, obj.height, method="paper", **kw)
+            assert np.linalg.norm(exact - truth) < bound
+            if kind == "conveyor":
+                assert np.linalg.norm(paper - truth) > 2 * np.linalg.norm(exact - truth) + 0.01

@@ -78,7 +78,8 @@ def scene_for(task, M, rng):
     if place == "input":  # the belt-end label box; release 0.02 m into the machine
         pts = box_corners_world(M, (0.145, 0.175), (-0.015, 0.015), (0.88, 0.90))
         return pts, 1, world(M, 0.175 - 0.02, 0.0, 0.90)
-    pts = box_corners_world(M, (0.23, 0.26), (-0.30925, -0.25075), (0.89, 0.91))
+    # the slide front: its walls hide the label's sides, so only the front face shows
+    pts = box_corners_world(M, (0.26, 0.26), (-0.30925, -0.25075), (0.89, 0.91))
     return pts, 2, world(M, 0.26 - 0.02, -0.28, 0.91)
 
 

@@ -8,8 +8,12 @@ sampled densely; for the conveyor and slide (a vertical rectangle of known yaw) 
 four corners. The points are projected with ``cv2.projectPoints`` (no distortion). The
 box is then triangulated with each method and compared with the true bottom centre.
 
-Run: ``python -m detservo.servo.triangulation_study [--json] [--draws N] [--seed S]``.
-The rendered version of this table comes when the renderer lands.
+With ``--rendered`` the ground truth is the renderer instead (:mod:`detservo.scene`):
+the objects as the synthetic world builds them, their label boxes from the rendered
+instance buffer (pixel-quantised, partly occluded by the machine's own parts).
+
+Run: ``python -m detservo.servo.triangulation_study [--rendered] [--json] [--draws N]
+[--seed S]``.
 """
 
 from __future__ import annotations
@@ -153,63 +157,167 @@ def run_study(draws: int = 20, seed: int = 0, noises=(0.0, 2.0)) -> list[dict]:
                             skipped += 1
                             continue
                         cases.append((truth, box, None if yaw is None else float(yaw), d))
-        variants = [("paper", None), ("exact", None)]
-        if obj.shape == "cylinder":
-            variants.append(("paper, alpha=0", 0.0))
-        for noise in noises:
-            noise_draws = [
-                rng.normal(0.0, noise, size=(len(cases), 4))
-                for _ in range(draws if noise > 0 else 1)
-            ]
-            for label, alpha_override in variants:
-                method = "paper" if label.startswith("paper") else "exact"
-                errs = []
-                for nd in noise_draws:
-                    for (truth, box, yaw, _d), n in zip(cases, nd, strict=True):
-                        alpha = alpha_override if alpha_override is not None else yaw
-                        try:
-                            p = triangulate(
-                                box + n,
-                                K_PAPER,
-                                obj.width,
-                                obj.height,
-                                method=method,
-                                alpha=alpha,
-                                shape=obj.shape,
-                                # as the tracker does: top edge for the workpiece only
-                                use_top_edge=obj.shape == "cylinder",
-                                depth=obj.depth,
-                            )
-                        except DetservoError:
-                            errs.append(np.full(3, np.nan))
-                            continue
-                        errs.append(p - truth)
-                e = np.asarray(errs)
-                dist = np.tile([c[3] for c in cases], len(noise_draws))
-                ok = np.all(np.isfinite(e), axis=1)
-                e, dist = e[ok], dist[ok]
-                norm = np.linalg.norm(e, axis=1)
-                bands = {
-                    f"{lo:g}-{hi:g} m": 1e3 * float(np.median(norm[(dist >= lo) & (dist <= hi)]))
-                    for lo, hi in BANDS
+        rows.extend(score_cases(obj, cases, skipped, noises, draws, rng))
+    return rows
+
+
+def score_cases(obj: StudyObject, cases, skipped: int, noises, draws: int, rng) -> list[dict]:
+    """Triangulate every case ``(truth, box, alpha or None, distance)`` with each method,
+    with Gaussian noise of each sigma added to the box (``draws`` draws when sigma > 0),
+    and summarise the 3D errors (mm). One row per (method, noise)."""
+    rows = []
+    variants = [("paper", None), ("exact", None)]
+    if obj.shape == "cylinder":
+        variants.append(("paper, alpha=0", 0.0))
+    for noise in noises:
+        noise_draws = [
+            rng.normal(0.0, noise, size=(len(cases), 4)) for _ in range(draws if noise > 0 else 1)
+        ]
+        for label, alpha_override in variants:
+            method = "paper" if label.startswith("paper") else "exact"
+            errs = []
+            for nd in noise_draws:
+                for (truth, box, yaw, _d), n in zip(cases, nd, strict=True):
+                    alpha = alpha_override if alpha_override is not None else yaw
+                    try:
+                        p = triangulate(
+                            np.asarray(box, dtype=np.float64) + n,
+                            K_PAPER,
+                            obj.width,
+                            obj.height,
+                            method=method,
+                            alpha=alpha,
+                            shape=obj.shape,
+                            # as the tracker does: top edge for the workpiece only
+                            use_top_edge=obj.shape == "cylinder",
+                            depth=obj.depth,
+                        )
+                    except DetservoError:
+                        errs.append(np.full(3, np.nan))
+                        continue
+                    errs.append(p - truth)
+            e = np.asarray(errs)
+            dist = np.tile([c[3] for c in cases], len(noise_draws))
+            ok = np.all(np.isfinite(e), axis=1)
+            e, dist = e[ok], dist[ok]
+            norm = np.linalg.norm(e, axis=1)
+            bands = {}
+            for lo, hi in BANDS:
+                sel = norm[(dist >= lo) & (dist <= hi)]
+                bands[f"{lo:g}-{hi:g} m"] = 1e3 * float(np.median(sel)) if sel.size else math.nan
+            rows.append(
+                {
+                    "object": obj.name,
+                    "method": label,
+                    "noise_px": noise,
+                    "poses": len(cases),
+                    "skipped": skipped,
+                    "failed": int((~ok).sum()),
+                    "median_mm": 1e3 * float(np.median(norm)),
+                    "p95_mm": 1e3 * float(np.percentile(norm, 95)),
+                    "max_mm": 1e3 * float(norm.max()),
+                    "median_abs_x_mm": 1e3 * float(np.median(np.abs(e[:, 0]))),
+                    "median_abs_y_mm": 1e3 * float(np.median(np.abs(e[:, 1]))),
+                    "median_abs_z_mm": 1e3 * float(np.median(np.abs(e[:, 2]))),
+                    "median_mm_by_distance": bands,
                 }
-                rows.append(
-                    {
-                        "object": obj.name,
-                        "method": label,
-                        "noise_px": noise,
-                        "poses": len(cases),
-                        "skipped_out_of_image": skipped,
-                        "failed": int((~ok).sum()),
-                        "median_mm": 1e3 * float(np.median(norm)),
-                        "p95_mm": 1e3 * float(np.percentile(norm, 95)),
-                        "max_mm": 1e3 * float(norm.max()),
-                        "median_abs_x_mm": 1e3 * float(np.median(np.abs(e[:, 0]))),
-                        "median_abs_y_mm": 1e3 * float(np.median(np.abs(e[:, 1]))),
-                        "median_abs_z_mm": 1e3 * float(np.median(np.abs(e[:, 2]))),
-                        "median_mm_by_distance": bands,
-                    }
-                )
+            )
+    return rows
+
+
+def level_camera_pose(eye, yaw: float) -> np.ndarray:
+    """``T_world_camera`` of a level camera at ``eye`` looking along world yaw ``yaw``:
+    optical z = (cos yaw, sin yaw, 0), x (right) = (sin yaw, -cos yaw, 0), y = -z_world."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([(s, -c, 0.0), (0.0, 0.0, -1.0), (c, s, 0.0)])
+    T[:3, 3] = eye
+    return T
+
+
+def rendered_cases(
+    kind: str,
+    min_visibility: float = 0.9,
+    distances=None,
+    bearings_deg=None,
+    yaws_deg=None,
+    drops=(0.0305, 0.10),
+):
+    """Render the grid with :mod:`detservo.scene` and return (object, cases, skipped).
+
+    ``kind``: "workpiece" (a red base alone at z = 0.90 m), "conveyor" (the input belt
+    end of a ring station at the origin) or "slide" (its slide front). The camera is
+    level, ``drop`` above the object's bottom (0.0305 m is the robot's camera over a
+    workpiece on the belt), at horizontal distance d from the workpiece axis / the
+    face's front-edge middle, at the bearing and (faces) relative yaw of the grid. The
+    truth is the object's ``T_world_object`` (bottom-face centre) in the camera frame
+    (for the slide, seen as a flat face, its front edge's middle); the box is the
+    renderer's label box. Views where the label is missing, truncated
+    or less than ``min_visibility`` visible are skipped (counted)."""
+    from detservo.geometry.camera import paper_camera
+    from detservo.geometry.transforms import make_T
+    from detservo.scene import World, add_machine, add_workpiece, compute_labels, render
+
+    distances = distances or (0.15, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0, 1.2)
+    bearings = np.radians(bearings_deg or [-30, -20, -10, 0, 10, 20, 30])
+    world = World()
+    if kind == "workpiece":
+        target = add_workpiece(world, make_T(t=(0.0, 0.0, 0.90)))
+        obj = OBJECTS[0]
+        yaws = [None]
+    else:
+        add_machine(world, "RS", "RS", 0.0, 0.0, 0.0)
+        target = next(
+            o
+            for o in world.objects.values()
+            if o.name == ("RS:input" if kind == "conveyor" else "RS:slide")
+        )
+        depth, width, height = target.size
+        # the slide's walls (as tall as its front and flush with it) hide the label's
+        # sides: it is seen as a flat face, so it is triangulated as one and its truth is
+        # the front edge's middle; the belt end shows its sides: a box of its depth
+        seen_depth = depth if kind == "conveyor" else 0.0
+        obj = StudyObject(f"{kind} (rendered label box)", "face", width, height, seen_depth)
+        yaws = np.radians(yaws_deg or [-30, -15, 0, 15, 30])
+    bottom = target.T_world_object[:3, 3].copy()
+    n_yaw = math.pi  # into the input face of a machine at yaw 0 (its facing is +x)
+    if kind != "workpiece":
+        front = bottom + 0.5 * target.size[0] * np.array([1.0, 0.0, 0.0])
+        if kind == "slide":
+            bottom = front
+    else:
+        front = bottom
+    cases, skipped = [], 0
+    for d in distances:
+        for b in bearings:
+            for drop in drops:
+                for yaw in yaws:
+                    psi = n_yaw + (0.0 if yaw is None else float(yaw))
+                    eye = np.array(
+                        [
+                            front[0] - d * math.cos(psi - b),
+                            front[1] - d * math.sin(psi - b),
+                            bottom[2] + drop,
+                        ]
+                    )
+                    cam = paper_camera(level_camera_pose(eye, psi))
+                    labels = compute_labels(render(world, cam), world)
+                    lab = next((x for x in labels if x.instance == target.instance), None)
+                    if lab is None or lab.truncated or lab.visibility < min_visibility:
+                        skipped += 1
+                        continue
+                    truth = (cam.T_camera_world @ np.append(bottom, 1.0))[:3]
+                    cases.append((truth, lab.box, None if yaw is None else float(yaw), d))
+    return obj, cases, skipped
+
+
+def run_rendered_study(draws: int = 20, seed: int = 0, noises=(0.0, 2.0), **grid) -> list[dict]:
+    """The same errors against the renderer's label boxes (see :func:`rendered_cases`)."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for kind in ("workpiece", "conveyor", "slide"):
+        obj, cases, skipped = rendered_cases(kind, **grid)
+        rows.extend(score_cases(obj, cases, skipped, noises, draws, rng))
     return rows
 
 
@@ -241,8 +349,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--draws", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--rendered", action="store_true", help="ground truth from the renderer")
+    ap.add_argument("--min-visibility", type=float, default=0.9, help="rendered: skip below")
     args = ap.parse_args(argv)
-    rows = run_study(draws=args.draws, seed=args.seed)
+    if args.rendered:
+        rows = run_rendered_study(
+            draws=args.draws, seed=args.seed, min_visibility=args.min_visibility
+        )
+    else:
+        rows = run_study(draws=args.draws, seed=args.seed)
     print(json.dumps({"rows": rows}, indent=2) if args.json else markdown_table(rows))
     return 0
 
