@@ -47,6 +47,8 @@ def ap_coco101(precision: np.ndarray, recall: np.ndarray) -> float:
 
 
 def ap_ultralytics(precision: np.ndarray, recall: np.ndarray) -> float:
+    if len(precision) == 0:  # no detections: Ultralytics skips the class (AP 0), not 0.5
+        return 0.0
     mrec = np.concatenate([[0.0], recall, [1.0]])
     mpre = envelope(np.concatenate([[1.0], precision, [0.0]]))
     x = np.linspace(0, 1, 101)
