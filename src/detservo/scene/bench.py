@@ -8,6 +8,7 @@ scene and rendered repeatedly, as the servo simulator does.
 
 from __future__ import annotations
 
+import os
 import statistics
 import tempfile
 import time
@@ -49,22 +50,45 @@ def run(quick: bool = False) -> list[PerfRow]:
     return rows
 
 
+def _cpu_time(fn, repeats: int, warmup: int = 1) -> float:
+    """Median process CPU time of ``fn()`` in seconds (not inflated by other processes)."""
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.process_time()
+        fn()
+        times.append(time.process_time() - t0)
+    return statistics.median(times)
+
+
 def _run(quick: bool) -> list[PerfRow]:
     k = 4 if quick else 16
     repeats = 3 if quick else 7
     scenes = _scenes(k)
-    render_t, label_t, fx_t = [], [], []
+    render_t, cpu_t, label_t, fx_t = [], [], [], []
     for s in scenes:
-        render_t.append(median_time(lambda s=s: render(s.world, s.camera, s.settings), repeats, 1))
+        frame = lambda s=s: render(s.world, s.camera, s.settings)  # noqa: E731
+        render_t.append(median_time(frame, repeats, 1))
+        cpu_t.append(_cpu_time(frame, repeats, 0))
         r = render(s.world, s.camera, s.settings)
         label_t.append(median_time(lambda s=s, r=r: compute_labels(r, s.world, 0.25), repeats, 1))
         rng = np.random.default_rng(0)
         fx_t.append(
             median_time(lambda r=r, rng=rng: apply_effects(r.rgb, rng, EffectsConfig()), repeats, 1)
         )
+    load = os.getloadavg()[0]
     t = statistics.median(render_t)
-    detail = f"640x480 rgb+depth+ids, {k} synth views, median of {repeats} each; slowest {1 / max(render_t):.1f} fps"
+    detail = (
+        f"640x480 rgb+depth+ids, {k} synth views, median of {repeats} each; "
+        f"slowest view {1 / max(render_t):.1f} fps; load average {load:.1f}"
+    )
     rows = [PerfRow("scene", "render (gripper view)", 1.0 / t, "frames/s", 1, detail)]
+    tc = statistics.median(cpu_t)
+    detail = f"same views, process CPU time per frame (wall time counts waits for a shared core); slowest {1 / max(cpu_t):.1f} fps"
+    rows.append(
+        PerfRow("scene", "render (gripper view), CPU time", 1.0 / tc, "frames/s", 1, detail)
+    )
     rows.append(
         PerfRow("scene", "labels", statistics.median(label_t) * 1e3, "ms/frame", 1, f"{k} views")
     )

@@ -68,19 +68,68 @@ class ZBuffer:
         a = nx / (self.fx * d)
         b = ny / (self.fy * d)
         c = (nz - nx * self.cx / self.fx - ny * self.cy / self.fy) / d
+        pts = ((uv - (x0, y0)) * 16.0 + 0.5).astype(np.int32)
+        self._fill(x0, y0, x1, y1, a, b, c, 1.0 / zmin, pts, face_id)
+        return uv
+
+    def draw_batch(
+        self, P: np.ndarray, normals: np.ndarray, first_id: int
+    ) -> list[np.ndarray | None]:
+        """:meth:`draw` for k polygons of m vertices at once: ``P`` (k, m, 3), ``normals`` (k, 3).
+
+        Polygon i gets face id ``first_id + i``. Returns, per polygon, its projected
+        vertices (None when it lies behind the near plane).
+        """
+        k = len(P)
+        out: list[np.ndarray | None] = [None] * k
+        z = P[:, :, 2]
+        zmin = z.min(axis=1)
+        near = zmin < NEAR
+        for i in np.flatnonzero(near):
+            out[i] = self.draw(P[i], normals[i], first_id + int(i))
+        ok = np.flatnonzero(~near)
+        if len(ok) == 0:
+            return out
+        Q = P[ok]
+        uv = Q[:, :, :2] / Q[:, :, 2:3] * self._f + self._c  # (n, m, 2)
+        lo = uv.min(axis=1)
+        hi = uv.max(axis=1)
+        x0 = np.maximum(0, np.ceil(lo[:, 0]).astype(np.int64) - 1)
+        y0 = np.maximum(0, np.ceil(lo[:, 1]).astype(np.int64) - 1)
+        x1 = np.minimum(self.width, np.floor(hi[:, 0]).astype(np.int64) + 2)
+        y1 = np.minimum(self.height, np.floor(hi[:, 1]).astype(np.int64) + 2)
+        n = normals[ok]
+        d = np.einsum("ij,ij->i", n, Q[:, 0])
+        todo = (x0 < x1) & (y0 < y1) & (np.abs(d) > 1e-12)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a = n[:, 0] / (self.fx * d)
+            b = n[:, 1] / (self.fy * d)
+            c = (n[:, 2] - n[:, 0] * self.cx / self.fx - n[:, 1] * self.cy / self.fy) / d
+        corner = np.stack([x0, y0], axis=1)[:, None, :]
+        pts = ((uv - corner) * 16.0 + 0.5).astype(np.int32)
+        iz_max = 1.0 / zmin[ok]
+        for j in np.flatnonzero(todo).tolist():
+            self._fill(
+                int(x0[j]), int(y0[j]), int(x1[j]), int(y1[j]),
+                float(a[j]), float(b[j]), float(c[j]), float(iz_max[j]), pts[j], first_id + int(ok[j]),
+            )  # fmt: skip
+        for j, i in enumerate(ok.tolist()):
+            out[i] = uv[j]
+        return out
+
+    def _fill(self, x0, y0, x1, y1, a, b, c, iz_max, pts, face_id) -> None:
+        """Z-test the plane 1/Z = a u + b v + c over the ROI inside polygon ``pts`` (1/16 px)."""
         inv_z = (np.float32(a) * self._u[x0:x1])[None, :] + (
             np.float32(b) * self._v[y0:y1] + np.float32(c)
         )[:, None]
-        inv_z.clip(np.float32(1.0 / z.max()), np.float32(1.0 / zmin), out=inv_z)
+        np.minimum(inv_z, np.float32(iz_max), out=inv_z)  # no rim pixel nearer than the face
         mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
-        pts = ((uv - (x0, y0)) * 16.0 + 0.5).astype(np.int32)
         cv2.fillConvexPoly(mask, pts, 1, cv2.LINE_8, 4)
         buf = self.inv_depth[y0:y1, x0:x1]
         win = inv_z > buf
         win &= mask.view(bool)
         np.copyto(buf, inv_z, where=win)
         np.copyto(self.face_id[y0:y1, x0:x1], face_id, where=win)
-        return uv
 
     def depth(self) -> np.ndarray:
         """Depth Z (m, float32) per pixel; 0 where nothing was drawn."""

@@ -89,7 +89,7 @@ class _Compiled:
             self.box_faces = V[:, np.array(BOX_FACES)]  # (Nb, 6, 4, 3)
             self.box_offsets = np.einsum("bfi,bfi->bf", self.box_normals, self.box_faces[:, :, 0])
             self.box_colours = np.array([b.colour for b in boxes], dtype=float)
-            self.box_instances = [b.instance for b in boxes]
+            self.box_instance_array = np.array([b.instance for b in boxes], dtype=np.int64)
             centres = V.mean(axis=1)
             radii = np.linalg.norm(V - centres[:, None], axis=2).max(axis=1)
         else:
@@ -154,21 +154,30 @@ def _render_pinhole(world, camera, settings, width, height, cx, cy, offset) -> R
             hull_points.setdefault(instance, []).append(uv)
         return uv, fid
 
+    def emit_batch(P, n_cam, cols, insts):
+        """Draw k faces of m vertices each, colours (k, 3), instance ids (k,)."""
+        first = len(colours)
+        uvs = zb.draw_batch(P, n_cam, first)
+        colours.extend(cols)
+        instances.extend(insts)
+        for uv, inst in zip(uvs, insts, strict=True):
+            if uv is not None and inst in labelled:
+                hull_points.setdefault(inst, []).append(uv)
+
     nb = comp.n_boxes
     vis_boxes = np.flatnonzero(visible[:nb])
     if len(vis_boxes):
         normals = comp.box_normals[vis_boxes]
         front = normals @ eye - comp.box_offsets[vis_boxes] > 0
-        shade = ambient + (1.0 - ambient) * np.maximum(0.0, normals @ light)
-        faces_cam = comp.box_faces[vis_boxes] @ R.T + t
-        normals_cam = normals @ R.T
-        for j, k in zip(*np.nonzero(front), strict=True):
-            b = vis_boxes[j]
-            emit(
-                faces_cam[j, k],
-                normals_cam[j, k],
-                shade[j, k] * comp.box_colours[b],
-                comp.box_instances[b],
+        jb, kf = np.nonzero(front)
+        if len(jb):
+            boxes = vis_boxes[jb]
+            shade = ambient + (1.0 - ambient) * np.maximum(0.0, normals[jb, kf] @ light)
+            emit_batch(
+                comp.box_faces[boxes, kf] @ R.T + t,
+                normals[jb, kf] @ R.T,
+                shade[:, None] * comp.box_colours[boxes],
+                comp.box_instance_array[boxes].tolist(),
             )
     for i in np.flatnonzero(visible[nb:]):
         prim = comp.others[i]
@@ -176,11 +185,13 @@ def _render_pinhole(world, camera, settings, width, height, cx, cy, offset) -> R
             quads, normals, cap, cap_normal = cylinder_geometry(prim, eye, camera.fx)
             colour = np.asarray(prim.colour)
             if len(quads):
-                quads_cam = quads @ R.T + t
-                normals_cam = normals @ R.T
                 shades = ambient + (1.0 - ambient) * np.maximum(0.0, normals @ light)
-                for k in range(len(quads)):
-                    emit(quads_cam[k], normals_cam[k], shades[k] * colour, prim.instance)
+                emit_batch(
+                    quads @ R.T + t,
+                    normals @ R.T,
+                    shades[:, None] * colour,
+                    [prim.instance] * len(quads),
+                )
             if cap is not None:
                 sh = ambient + (1.0 - ambient) * max(0.0, float(cap_normal @ light))
                 emit(cap @ R.T + t, R @ cap_normal, sh * colour, prim.instance)
@@ -198,7 +209,7 @@ def _render_pinhole(world, camera, settings, width, height, cx, cy, offset) -> R
                 textured.append((fid, uv, sh, face.texture))
     palette = np.zeros((len(colours), 4), np.uint8)
     palette[:, :3] = np.clip(np.round(np.asarray(colours) * 255.0), 0, 255)
-    rgba = np.take(palette.view(np.uint32).reshape(-1), zb.face_id)
+    rgba = np.take(palette.view(np.uint32).reshape(-1), zb.face_id, mode="clip")
     rgb = cv2.cvtColor(rgba.view(np.uint8).reshape(height, width, 4), cv2.COLOR_RGBA2RGB)
     for fid, uv, shade_f, tex in textured:
         _apply_texture(rgb, zb.face_id, fid, uv, shade_f, tex)
@@ -207,7 +218,7 @@ def _render_pinhole(world, camera, settings, width, height, cx, cy, offset) -> R
         if bg.shape[:2] != (height, width):
             bg = cv2.resize(bg, (width, height), interpolation=cv2.INTER_LINEAR)
         cv2.copyTo(np.ascontiguousarray(bg, dtype=np.uint8), background, rgb)
-    inst = np.take(np.asarray(instances, dtype=np.int32), zb.face_id)
+    inst = np.take(np.asarray(instances, dtype=np.int32), zb.face_id, mode="clip")
     silhouettes = {i: np.concatenate(pts, axis=0) for i, pts in hull_points.items()}
     return RenderResult(rgb, zb.depth(), inst, camera, silhouettes, inst, offset)
 
