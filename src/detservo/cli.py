@@ -403,70 +403,169 @@ def train_cmd(
 @app.command("eval")
 def eval_cmd(
     data: Annotated[Path, typer.Option("--data", help="Canonical dataset with the ground truth.")],
+    model: Annotated[
+        list[Path] | None,
+        typer.Option(
+            "--model", "-m", help="Checkpoint (.pt) or exported model (.onnx); repeatable."
+        ),
+    ] = None,
     predictions: Annotated[
-        Path, typer.Option("--predictions", help="Detections in COCO results format (JSON list).")
-    ],
+        Path | None,
+        typer.Option("--predictions", help="Detections in COCO results format (JSON list)."),
+    ] = None,
     split: Annotated[str, typer.Option(help="Split to score against.")] = "test",
-    out: Annotated[Path | None, typer.Option(help="Folder for metrics.json.")] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            help="Folder for metrics.json, report.md, predictions, PR and confusion PNGs."
+        ),
+    ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print metrics as JSON.")] = False,
     conventions: Annotated[
         str,
         typer.Option(help="'default' (darknet + COCO) or 'all' (adds VOC-11 and Ultralytics AP)."),
     ] = "default",
+    threads: Annotated[
+        int | None, typer.Option(help="CPU threads for the models (default: all cores).")
+    ] = None,
+    repeats: Annotated[int, typer.Option(help="Timed runs for inferences/s (>= 50).")] = 50,
+    speed: Annotated[
+        bool, typer.Option(help="Measure inferences/s (--no-speed: metrics only).")
+    ] = True,
 ):
-    """Score detections: AP per class at IoU 0.5 / 0.75, mAP, P/R/F1, darknet and COCO style.
+    """Table 1 for each model side by side: F1, AP per class, mAP at IoU 0.5 / 0.75 (darknet
+    style first, then COCO), inferences/s; or score a predictions file from any detector.
 
-    Example: detservo eval --predictions dets.json --data datasets/mine --split test --out runs/eval
+    Example: detservo eval --model runs/ssdlite-rcll/weights/best.pt --model export/accurate.onnx --data datasets/rcll-synth --split test --out runs/eval
+    Example: detservo eval --predictions dets.json --data datasets/mine --conventions all
     """
     import json
 
     from rich.table import Table
 
-    from detservo.datasets.canonical import load
-    from detservo.evaluation.metrics import evaluate
-    from detservo.evaluation.predictions import load_predictions
+    from detservo.evaluation.report import table_rows
+    from detservo.evaluation.run import evaluate_models, evaluate_predictions_file
     from detservo.progress import console
 
     if conventions not in ("default", "all"):
         raise DetservoError(f"--conventions must be 'default' or 'all', not '{conventions}'")
-    ds = load(data)
-    names = ds.class_names
-    preds = load_predictions(predictions, ds[split], len(names))
-    metrics = evaluate(ds[split], preds, names, conventions=conventions == "all")
-    result = {"models": [{"name": predictions.name, "ips": None, "threads": None, **metrics}]}
-    if json_out:
-        typer.echo(json.dumps(result, indent=2))
-    else:
-        table = Table(title=f"{predictions.name} on {data} [{split}] (darknet style first)")
-        for col in ("style", "min IoU", "F1", *[f"AP {n}" for n in names], "mAP"):
-            table.add_column(col, justify="right")
-        for t, b in metrics["darknet"].items():
-            table.add_row(
-                "darknet",
-                t,
-                f"{b['f1']:.3f}",
-                *[f"{b['ap'][n]:.4f}" for n in names],
-                f"{b['map']:.4f}",
-            )
-        for t, b in metrics["coco"].items():
-            table.add_row(
-                "coco",
-                t,
-                "",
-                *[f"{b['ap'][n]:.4f}" if n in b["ap"] else "-" for n in names],
-                f"{b['map']:.4f}",
-            )
-        for t, b in metrics.get("conventions", {}).items():
-            for style, c in b.items():
-                table.add_row(
-                    style, t, "", *[f"{c['ap'][n]:.4f}" for n in names], f"{c['map']:.4f}"
-                )
-        console.print(table)
-        b = metrics["darknet"]["0.5"]
-        typer.echo(
-            f"at score > 0.25 (IoU 0.5): P {b['precision']:.3f} R {b['recall']:.3f} F1 {b['f1']:.3f} avg IoU {b['avg_iou']:.3f}; best F1 {b['best_f1']['f1']:.3f} at score >= {b['best_f1']['score']:.3f}"
+    if bool(model) == (predictions is not None):
+        raise DetservoError("give --model (one or more) or --predictions, not both or neither")
+    if repeats < 50:
+        raise DetservoError(f"--repeats must be at least 50, not {repeats}")
+    if model:
+        result = evaluate_models(
+            list(model),
+            data,
+            split,
+            out,
+            conventions == "all",
+            threads=threads,
+            repeats=repeats,
+            measure_speed=speed,
         )
-    _write_json(out / "metrics.json" if out else None, result)
+    else:
+        result = evaluate_predictions_file(predictions, data, split, out, conventions == "all")
+    models = result["models"]
+    if json_out:
+        typer.echo(json.dumps({"models": models}, indent=2))
+    else:
+        from detservo.datasets.canonical import load
+
+        names = load(data).class_names
+        table = Table(title=f"Table 1 on {data} [{split}] (darknet style first, then COCO)")
+        table.add_column("metric")
+        for m in models:
+            table.add_column(m["name"], justify="right")
+        for label, cells in table_rows(models, names):
+            table.add_row(label, *cells)
+        console.print(table)
+        for m in models:
+            s = m.get("speed")
+            if s:
+                typer.echo(
+                    f"{m['name']}: {s['ips']:.1f} inferences/s (pre + model + post), "
+                    f"{s['model_ips']:.1f} model alone; {s['runtime']}, batch 1, {s['threads']} "
+                    f"threads on {s['cpu']}, median of {s['repeats']} runs"
+                )
+            for line in m.get("convention_notes", []):
+                typer.echo(f"  - {line}")
+        if out:
+            typer.echo(f"wrote {out}/report.md, metrics.json, predictions, PR curves, confusion")
+
+
+@app.command("export")
+def export_cmd(
+    checkpoint: Annotated[Path, typer.Argument(help="Checkpoint (runs/NAME/weights/best.pt).")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="export/NAME.onnx (card: NAME.json).")],
+    samples: Annotated[
+        Path | None,
+        typer.Option(
+            help="Images (folder or dataset) for the parity check (default: seeded noise)."
+        ),
+    ] = None,
+    int8: Annotated[
+        bool, typer.Option("--int8", help="Also write a static INT8 (QDQ) model NAME-int8.onnx.")
+    ] = False,
+    calib: Annotated[
+        Path | None, typer.Option(help="With --int8: folder of calibration images.")
+    ] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the card as JSON.")] = False,
+):
+    """Export a checkpoint to ONNX (opset 17, fixed input) with its card; fails unless the ONNX
+    model's detections match torch's (same labels, boxes within 1 px, scores within 1e-3).
+
+    Example: detservo export runs/ssdlite-rcll/weights/best.pt --out export/fast.onnx --samples datasets/rcll-synth/images
+    """
+    import json
+
+    from detservo.export.onnx_export import export_checkpoint
+
+    if int8 and calib is None:
+        raise DetservoError("--int8 needs --calib DIR (images to calibrate on)")
+    card = export_checkpoint(checkpoint, out, samples=samples)
+    cards = [card]
+    if int8:
+        from detservo.export.quantize import quantize_export
+
+        cards.append(quantize_export(out, calib))
+    if json_out:
+        typer.echo(json.dumps(cards if int8 else card, indent=2))
+    for c in cards:
+        p = c["parity"]
+        typer.echo(
+            f"wrote {out.parent / c['onnx']} and {c['name']}.json ({c['graph']}, "
+            f"{c['input']['width']} x {c['input']['height']}); parity on {p['images']} frames, "
+            f"{p['detections_compared']} detections: max box diff {p['max_box_diff_px']:.2g} px, "
+            f"max score diff {p['max_score_diff']:.2g}",
+            err=json_out,
+        )
+
+
+@app.command("predict")
+def predict_cmd(
+    sources: Annotated[list[Path], typer.Argument(help="Images, folders of images or videos.")],
+    model: Annotated[Path, typer.Option("--model", "-m", help="Exported model (.onnx + card).")],
+    out: Annotated[
+        Path, typer.Option("--out", "-o", help="Folder for drawn images + detections.json.")
+    ],
+    score: Annotated[
+        float | None, typer.Option(help="Score threshold (default: the card's).")
+    ] = None,
+    threads: Annotated[int | None, typer.Option(help="CPU threads (default: all cores).")] = None,
+):
+    """Run an exported model on images, folders or videos; write the images with boxes drawn
+    and detections.json (boxes xyxy in each image's pixels).
+
+    Example: detservo predict --model export/fast.onnx shots/ clip.mp4 --out runs/predict
+    """
+    from detservo.export.predict import predict_sources
+
+    summary = predict_sources(model, sources, out, score_threshold=score, threads=threads)
+    typer.echo(
+        f"wrote {summary['frames']} frames, {summary['detections']} detections to {out} "
+        "(detections.json)"
+    )
 
 
 @app.command("perf")
