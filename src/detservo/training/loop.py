@@ -40,7 +40,12 @@ from detservo.training.plots import plot_curves, plot_samples
 from detservo.training.precision import autocast_dtype
 from detservo.training.predict import predict_split
 from detservo.training.recipe import TrainRecipe
-from detservo.training.registry import adapt_state_dict, build_model, coco_state_dict, set_inference_limits
+from detservo.training.registry import (
+    adapt_state_dict,
+    build_model,
+    coco_state_dict,
+    set_inference_limits,
+)
 from detservo.training.schedule import learning_rate
 
 METRIC_COLUMNS = (
@@ -328,7 +333,8 @@ def _train(
             "epoch_s": epoch_s,
         }
         predictions = []
-        if ctx.is_main and val_split is not None and len(val_split):
+        validate = (epoch + 1) % recipe.val_every == 0 or epoch + 1 == recipe.epochs
+        if ctx.is_main and validate and val_split is not None and len(val_split):
             predictions = predict_split(
                 model, val_split, device, batch_size=recipe.batch_size, autocast_dtype=amp_dtype
             )
@@ -339,12 +345,11 @@ def _train(
                 coco_map50=metrics["coco"]["0.5"]["map"],
                 coco_map=metrics["coco"]["0.5:0.95"]["map"],
             )
-        score = row.get("map50", -mean_loss)
-        improved = score > best
-        if improved:
-            best, stale = score, 0
-        else:
-            stale += 1
+        improved = False
+        if validate:
+            score = row.get("map50", -mean_loss)
+            improved = score > best
+            best, stale = (score, 0) if improved else (best, stale + 1)
         history.append(row)
         if ctx.is_main:
             state = {

@@ -57,14 +57,17 @@ class TrainRecipe:
     optimizer: OptimizerConfig = field(default_factory=OptimizerConfig)
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
     augment: str | None = None  # an augmentation recipe (training/augment-*.yaml) or none
-    patience: int = 10  # epochs without a better val mAP@0.5 before stopping
+    patience: int = 10  # validations without a better val mAP@0.5 before stopping
+    val_every: int = 1  # validate every N epochs (and after the last)
     precision: Literal["fp32", "bf16", "auto"] = (
         "auto"  # auto: bf16 autocast on CPU with AMX, AMP on CUDA
     )
     channels_last: bool = True
     workers: int = 2
     seed: int = 0
-    val_score_threshold: float = 0.001  # the model's score floor when validating (mAP needs low scores)
+    val_score_threshold: float = (
+        0.001  # the model's score floor when validating (mAP needs low scores)
+    )
     max_detections: int = 100  # per image, as COCO evaluation caps
     sample_images: int = 8
 

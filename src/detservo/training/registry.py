@@ -62,7 +62,9 @@ def build_model(name: str, num_classes: int, input_size: int) -> torch.nn.Module
     )
 
 
-def set_inference_limits(model: torch.nn.Module, score_threshold: float, max_detections: int) -> None:
+def set_inference_limits(
+    model: torch.nn.Module, score_threshold: float, max_detections: int
+) -> None:
     """The score floor and per-image detection cap the model applies at inference."""
     target = model.roi_heads if hasattr(model, "roi_heads") else model
     target.score_thresh = score_threshold
