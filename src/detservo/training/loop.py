@@ -5,7 +5,7 @@ the scheduled learning rate; then validation (darknet-style mAP at IoU 0.5 and
 0.75 through :mod:`detservo.evaluation`), the epoch's row in ``metrics.csv`` and
 ``train_log.jsonl``, curves and sample predictions as PNG, and ``weights/last.pt``
 (and ``best.pt`` when mAP@0.5 improved), each written atomically. Training stops
-after ``patience`` epochs without improvement.
+after ``patience`` validations without improvement.
 """
 
 from __future__ import annotations
@@ -128,147 +128,159 @@ def train(
     """Train per ``recipe`` on the dataset ``data`` into the run folder ``out``."""
     ctx = distributed.setup()
     try:
-        return _train(
-            ctx, Path(data), recipe, Path(out), resume, force, explicit_train, max_steps_per_epoch
-        )
+        trainer = Trainer(ctx, Path(data), recipe, Path(out), resume, force, explicit_train)
+        return trainer.run(max_steps_per_epoch)
     finally:
         distributed.teardown(ctx)
 
 
-def _train(
-    ctx,
-    data: Path,
-    recipe: TrainRecipe,
-    out: Path,
-    resume,
-    force,
-    explicit_train,
-    max_steps_per_epoch,
-) -> TrainResult:
-    dataset = load(data)
-    train_split = dataset["train"]
-    check_split_for_training(train_split, data / "annotations" / "train.json")
-    val_split = dataset.get("val")
-    ann_hash = annotations_hash(train_split.to_coco())
-    last_path = out / "weights" / "last.pt"
-    if out.exists() and not resume and (out / "weights").exists():
-        raise DetservoError(
-            "run folder exists (pass --resume to continue it, or choose another --out)", where=out
-        )
+class Trainer:
+    """One run: set up model, optimiser and data (or restore them from ``last.pt``), then
+    alternate :meth:`train_epoch`, :meth:`validate` and :meth:`save`."""
 
-    torch.manual_seed(recipe.seed)
-    random.seed(recipe.seed)
-    np.random.seed(recipe.seed % 2**32)
-    model = build_model(recipe.model, len(dataset.class_names), recipe.input_size)
-    set_inference_limits(model, recipe.val_score_threshold, recipe.max_detections)
-    weights_note = "resumed"
-    checkpoint = None
-    if resume:
-        checkpoint = load_checkpoint(last_path)
-        if checkpoint.get("annotations_hash") != ann_hash and not force:
+    def __init__(
+        self,
+        ctx,
+        data: Path,
+        recipe: TrainRecipe,
+        out: Path,
+        resume: bool,
+        force: bool,
+        explicit_train: bool,
+    ):
+        self.ctx, self.data, self.out = ctx, data, out
+        self.dataset = load(data)
+        self.names = self.dataset.class_names
+        self.train_split = self.dataset["train"]
+        check_split_for_training(self.train_split, data / "annotations" / "train.json")
+        self.val_split = self.dataset.get("val")
+        self.ann_hash = annotations_hash(self.train_split.to_coco())
+        self.last_path = out / "weights" / "last.pt"
+        if out.exists() and not resume and (out / "weights").exists():
+            raise DetservoError(
+                "run folder exists (pass --resume to continue it, or choose another --out)",
+                where=out,
+            )
+        checkpoint = self._checkpoint_to_resume(force) if resume else None
+        self.recipe = recipe = _recipe_from(checkpoint["recipe"]) if checkpoint else recipe
+        torch.manual_seed(recipe.seed)
+        random.seed(recipe.seed)
+        np.random.seed(recipe.seed % 2**32)
+        self.model = build_model(recipe.model, len(self.names), recipe.input_size)
+        set_inference_limits(self.model, recipe.val_score_threshold, recipe.max_detections)
+        if checkpoint:
+            self.model.load_state_dict(checkpoint["model"])
+            self.weights_note = f"resumed from {self.last_path}"
+        else:
+            self.weights_note = init_weights(self.model, recipe, self.dataset, explicit_train)
+        self.frozen = apply_freeze(self.model, recipe.train)
+        if recipe.channels_last:
+            self.model = self.model.to(memory_format=torch.channels_last)
+        self.model.to(ctx.device)
+        self.net = self.model
+        if ctx.distributed:
+            ids = [ctx.device.index] if ctx.device.type == "cuda" else None
+            self.net = torch.nn.parallel.DistributedDataParallel(self.model, device_ids=ids)
+        self.optimizer = _make_optimizer(self.model, recipe)
+        self.amp_dtype = autocast_dtype(recipe.precision, ctx.device)
+        self.scaler = torch.amp.GradScaler("cuda") if self.amp_dtype == torch.float16 else None
+        self.generator = torch.Generator().manual_seed(recipe.seed)
+        self.sampler, self.loader = self._make_loader()
+        self.epoch, self.step, self.best, self.stale, self.history = 0, 0, -math.inf, 0, []
+        if checkpoint:
+            self.optimizer.load_state_dict(checkpoint["optimizer"])
+            self.epoch, self.step, self.stale = (
+                checkpoint["epoch"],
+                checkpoint["step"],
+                checkpoint["stale"],
+            )
+            self.best, self.history = checkpoint["best_map"], checkpoint["history"]
+            _set_rng_state(checkpoint["rng"], self.generator)
+        self.log = _Log(out, ctx.is_main)
+
+    def _checkpoint_to_resume(self, force: bool) -> dict:
+        checkpoint = load_checkpoint(self.last_path)
+        if checkpoint.get("annotations_hash") != self.ann_hash and not force:
             raise DetservoError(
                 "the training annotations differ from the ones this run started with "
                 "(annotation hash mismatch); pass --force to resume anyway",
-                where=last_path,
+                where=self.last_path,
             )
-        recipe = _recipe_from(checkpoint["recipe"])
-        model.load_state_dict(checkpoint["model"])
-    else:
-        weights_note = init_weights(model, recipe, dataset, explicit_train)
-    frozen = apply_freeze(model, recipe.train)
-    device = ctx.device
-    if recipe.channels_last:
-        model = model.to(memory_format=torch.channels_last)
-    model.to(device)
-    net = model
-    if ctx.distributed:
-        net = torch.nn.parallel.DistributedDataParallel(
-            model, device_ids=[device.index] if device.type == "cuda" else None
+        return checkpoint
+
+    def _make_loader(self):
+        recipe, ctx = self.recipe, self.ctx
+        train_data = DetectionDataset(self.train_split, recipe.augment, seed=recipe.seed)
+        sampler = None
+        if ctx.distributed:
+            sampler = torch.utils.data.DistributedSampler(
+                train_data, ctx.world_size, ctx.rank, shuffle=True, seed=recipe.seed
+            )
+        loader = torch.utils.data.DataLoader(
+            train_data,
+            batch_size=recipe.batch_size,
+            shuffle=sampler is None,
+            sampler=sampler,
+            num_workers=recipe.workers,
+            collate_fn=collate,
+            generator=self.generator,
+            worker_init_fn=_worker_init if recipe.workers > 0 else None,
+            drop_last=len(train_data) > recipe.batch_size * ctx.world_size,
         )
-    params = [p for p in model.parameters() if p.requires_grad]
-    opt = recipe.optimizer
-    if opt.name == "sgd":
-        optimizer = torch.optim.SGD(
-            params, lr=opt.lr, momentum=opt.momentum, weight_decay=opt.weight_decay
+        return sampler, loader
+
+    def run(self, max_steps_per_epoch: int | None = None) -> TrainResult:
+        recipe = self.recipe
+        steps = (
+            len(self.loader)
+            if max_steps_per_epoch is None
+            else min(len(self.loader), max_steps_per_epoch)
         )
-    else:
-        optimizer = torch.optim.AdamW(params, lr=opt.lr, weight_decay=opt.weight_decay)
-    amp_dtype = autocast_dtype(recipe.precision, device)
-    scaler = torch.amp.GradScaler("cuda") if amp_dtype == torch.float16 else None
-
-    train_data = DetectionDataset(train_split, recipe.augment, seed=recipe.seed)
-    generator = torch.Generator().manual_seed(recipe.seed)
-    sampler = None
-    if ctx.distributed:
-        sampler = torch.utils.data.DistributedSampler(
-            train_data, ctx.world_size, ctx.rank, shuffle=True, seed=recipe.seed
+        self._write_config()
+        self.log.event(
+            {
+                "event": "start",
+                "weights": self.weights_note,
+                "recipe": to_dict(recipe),
+                "device": str(self.ctx.device),
+                "precision": str(self.amp_dtype),
+                "world_size": self.ctx.world_size,
+                "train_images": len(self.train_split),
+            }
         )
-    loader = torch.utils.data.DataLoader(
-        train_data,
-        batch_size=recipe.batch_size,
-        shuffle=sampler is None,
-        sampler=sampler,
-        num_workers=recipe.workers,
-        collate_fn=collate,
-        generator=generator,
-        worker_init_fn=_worker_init if recipe.workers > 0 else None,
-        persistent_workers=False,
-        drop_last=len(train_data) > recipe.batch_size * ctx.world_size,
-    )
-    steps_per_epoch = (
-        len(loader) if max_steps_per_epoch is None else min(len(loader), max_steps_per_epoch)
-    )
-    total_steps = steps_per_epoch * recipe.epochs
+        while self.epoch < recipe.epochs:
+            if self.stale >= recipe.patience:
+                self.log.event(
+                    {"event": "early_stop", "epoch": self.epoch, "best_map50": self.best}
+                )
+                break
+            row = self.train_epoch(steps, steps * recipe.epochs)
+            self.epoch += 1
+            validate = self.epoch % recipe.val_every == 0 or self.epoch == recipe.epochs
+            predictions = self.validate(row) if validate else []
+            improved = False
+            if validate:
+                score = row.get("map50", -row["loss"])
+                improved = score > self.best
+                self.best, self.stale = (score, 0) if improved else (self.best, self.stale + 1)
+            self.history.append(row)
+            self.save(row, improved, predictions)
+            distributed.barrier(self.ctx)
+        self.log.event({"event": "end", "best": self.best, "epochs": len(self.history)})
+        return TrainResult(self.out, self.best, self.history, self.model)
 
-    start_epoch, step, best, stale, history = 0, 0, -math.inf, 0, []
-    if checkpoint is not None:
-        optimizer.load_state_dict(checkpoint["optimizer"])
-        start_epoch, step, stale = checkpoint["epoch"], checkpoint["step"], checkpoint["stale"]
-        best, history = checkpoint["best_map"], checkpoint["history"]
-        _set_rng_state(checkpoint["rng"], generator)
+    def train_epoch(self, steps: int, total_steps: int) -> dict:
+        """One pass over the training data (at most ``steps`` optimiser steps); the epoch's row."""
+        from rich.progress import TextColumn
 
-    if ctx.is_main:
-        (out / "weights").mkdir(parents=True, exist_ok=True)
-        (out / "config.yaml").write_text(
-            yaml.safe_dump(
-                {
-                    "data": str(data),
-                    "world_size": ctx.world_size,
-                    "weights_note": weights_note,
-                    **to_dict(recipe),
-                },
-                sort_keys=False,
-            ),
-            encoding="utf-8",
-        )
-    log = _Log(out, ctx.is_main)
-    log.event(
-        {
-            "event": "start",
-            "resume": resume,
-            "weights": weights_note,
-            "recipe": to_dict(recipe),
-            "device": str(device),
-            "precision": str(amp_dtype),
-            "world_size": ctx.world_size,
-            "train_images": len(train_split),
-        }
-    )
-    names = dataset.class_names
+        from detservo.progress import make_progress
 
-    from rich.progress import TextColumn
-
-    from detservo.progress import make_progress
-
-    for epoch in range(start_epoch, recipe.epochs):
-        if stale >= recipe.patience:
-            log.event({"event": "early_stop", "epoch": epoch, "best_map50": best})
-            break
-        if sampler is not None:
-            sampler.set_epoch(epoch)
-        train_mode(net, frozen)
+        recipe, ctx = self.recipe, self.ctx
+        if self.sampler is not None:
+            self.sampler.set_epoch(self.epoch)
+        train_mode(self.net, self.frozen)
         t0 = time.perf_counter()
-        seen, loss_sum, n_steps = 0, 0.0, 0
+        seen, loss_sum, n, lr = 0, 0.0, 0, 0.0
         progress = make_progress(
             TextColumn(
                 "loss {task.fields[loss]:.3f} lr {task.fields[lr]:.2e} {task.fields[ips]:.1f} img/s"
@@ -277,109 +289,144 @@ def _train(
         progress.disable = not ctx.is_main
         with progress:
             task = progress.add_task(
-                f"epoch {epoch + 1}/{recipe.epochs}",
-                total=steps_per_epoch,
-                loss=0.0,
-                lr=0.0,
-                ips=0.0,
+                f"epoch {self.epoch + 1}/{recipe.epochs}", total=steps, loss=0.0, lr=0.0, ips=0.0
             )
-            for images, targets, _ in loader:
-                if n_steps >= steps_per_epoch:
+            for images, targets, _ in self.loader:
+                if n >= steps:
                     break
-                lr = learning_rate(step, total_steps, steps_per_epoch, opt.lr, recipe.schedule)
-                for group in optimizer.param_groups:
-                    group["lr"] = lr
-                images = [im.to(device) for im in images]
-                targets = [{k: v.to(device) for k, v in t.items()} for t in targets]
-                try:
-                    with torch.autocast(
-                        device.type, dtype=amp_dtype, enabled=amp_dtype is not None
-                    ):
-                        losses = net(images, targets)
-                    loss = sum(losses.values())
-                except torch.OutOfMemoryError:
-                    raise DetservoError(
-                        f"out of memory at batch size {recipe.batch_size}; try --batch-size {max(1, recipe.batch_size // 2)}"
-                    ) from None
-                if not math.isfinite(loss.item()):
-                    raise DetservoError(
-                        f"training diverged: loss is {loss.item()} at step {step} (lower optimizer.lr?)"
-                    )
-                optimizer.zero_grad(set_to_none=True)
-                if scaler is not None:
-                    scaler.scale(loss).backward()
-                    scaler.step(optimizer)
-                    scaler.update()
-                else:
-                    loss.backward()
-                    optimizer.step()
-                step += 1
-                n_steps += 1
+                lr = learning_rate(
+                    self.step, total_steps, steps, recipe.optimizer.lr, recipe.schedule
+                )
+                loss = self._step(images, targets, lr)
+                self.step += 1
+                n += 1
                 seen += len(images)
-                loss_sum += loss.item()
+                loss_sum += loss
                 ips = seen * ctx.world_size / (time.perf_counter() - t0)
-                progress.update(task, advance=1, loss=loss_sum / n_steps, lr=lr, ips=ips)
+                progress.update(task, advance=1, loss=loss_sum / n, lr=lr, ips=ips)
         epoch_s = time.perf_counter() - t0
-        distributed.sync_buffers(ctx, model)
-        mean_loss, ips = distributed.mean_over_ranks(
-            ctx, [loss_sum / max(n_steps, 1), seen / epoch_s]
-        )
-        row = {
-            "epoch": epoch + 1,
-            "step": step,
+        distributed.sync_buffers(ctx, self.model)
+        mean_loss, ips = distributed.mean_over_ranks(ctx, [loss_sum / max(n, 1), seen / epoch_s])
+        return {
+            "epoch": self.epoch + 1,
+            "step": self.step,
             "loss": mean_loss,
             "lr": lr,
             "images_per_s": ips * ctx.world_size,
             "epoch_s": epoch_s,
         }
-        predictions = []
-        validate = (epoch + 1) % recipe.val_every == 0 or epoch + 1 == recipe.epochs
-        if ctx.is_main and validate and val_split is not None and len(val_split):
-            predictions = predict_split(
-                model, val_split, device, batch_size=recipe.batch_size, autocast_dtype=amp_dtype
+
+    def _step(self, images, targets, lr: float) -> float:
+        """One optimiser step at learning rate ``lr``; returns the loss (sum of the detector's losses)."""
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
+        device = self.ctx.device
+        images = [im.to(device) for im in images]
+        targets = [{k: v.to(device) for k, v in t.items()} for t in targets]
+        try:
+            with torch.autocast(
+                device.type, dtype=self.amp_dtype, enabled=self.amp_dtype is not None
+            ):
+                loss = sum(self.net(images, targets).values())
+        except torch.OutOfMemoryError:
+            b = self.recipe.batch_size
+            raise DetservoError(
+                f"out of memory at batch size {b}; try --batch-size {max(1, b // 2)}"
+            ) from None
+        value = loss.item()
+        if not math.isfinite(value):
+            raise DetservoError(
+                f"training diverged: loss is {value} at step {self.step} (lower optimizer.lr?)"
             )
-            metrics = evaluate(val_split, predictions, names)
-            row.update(
-                map50=metrics["darknet"]["0.5"]["map"],
-                map75=metrics["darknet"]["0.75"]["map"],
-                coco_map50=metrics["coco"]["0.5"]["map"],
-                coco_map=metrics["coco"]["0.5:0.95"]["map"],
+        self.optimizer.zero_grad(set_to_none=True)
+        if self.scaler is not None:
+            self.scaler.scale(loss).backward()
+            self.scaler.step(self.optimizer)
+            self.scaler.update()
+        else:
+            loss.backward()
+            self.optimizer.step()
+        return value
+
+    def validate(self, row: dict) -> list[dict]:
+        """Rank 0: predict the val split, add darknet and COCO mAP to ``row``; returns the predictions."""
+        split = self.val_split
+        if not self.ctx.is_main or split is None or not len(split):
+            return []
+        predictions = predict_split(
+            self.model,
+            split,
+            self.ctx.device,
+            batch_size=self.recipe.batch_size,
+            autocast_dtype=self.amp_dtype,
+        )
+        metrics = evaluate(split, predictions, self.names)
+        row.update(
+            map50=metrics["darknet"]["0.5"]["map"],
+            map75=metrics["darknet"]["0.75"]["map"],
+            coco_map50=metrics["coco"]["0.5"]["map"],
+            coco_map=metrics["coco"]["0.5:0.95"]["map"],
+        )
+        return predictions
+
+    def save(self, row: dict, improved: bool, predictions: list[dict]) -> None:
+        """Rank 0: last.pt (and best.pt), the log rows, the curves and sample pictures."""
+        if not self.ctx.is_main:
+            return
+        recipe = self.recipe
+        state = {
+            "model": self.model.state_dict(),
+            "model_name": recipe.model,
+            "num_classes": len(self.names),
+            "input_size": recipe.input_size,
+            "optimizer": self.optimizer.state_dict(),
+            "epoch": self.epoch,
+            "step": self.step,
+            "best_map": self.best,
+            "stale": self.stale,
+            "history": self.history,
+            "rng": _rng_state(self.generator),
+            "recipe": to_dict(recipe),
+            "spec": self.dataset.spec.to_dict(),
+            "annotations_hash": self.ann_hash,
+        }
+        save_checkpoint(self.last_path, state)
+        if improved:
+            save_checkpoint(self.out / "weights" / "best.pt", state)
+        self.log.epoch(row)
+        plot_curves(self.history, self.out / "curves.png")
+        if predictions:
+            plot_samples(
+                self.val_split,
+                predictions,
+                self.names,
+                self.out / "samples.png",
+                n=recipe.sample_images,
             )
-        improved = False
-        if validate:
-            score = row.get("map50", -mean_loss)
-            improved = score > best
-            best, stale = (score, 0) if improved else (best, stale + 1)
-        history.append(row)
-        if ctx.is_main:
-            state = {
-                "model": model.state_dict(),
-                "model_name": recipe.model,
-                "num_classes": len(names),
-                "input_size": recipe.input_size,
-                "optimizer": optimizer.state_dict(),
-                "epoch": epoch + 1,
-                "step": step,
-                "best_map": best,
-                "stale": stale,
-                "history": history,
-                "rng": _rng_state(generator),
-                "recipe": to_dict(recipe),
-                "spec": dataset.spec.to_dict(),
-                "annotations_hash": ann_hash,
-            }
-            save_checkpoint(last_path, state)
-            if improved:
-                save_checkpoint(out / "weights" / "best.pt", state)
-            log.epoch(row)
-            plot_curves(history, out / "curves.png")
-            if predictions and val_split is not None:
-                plot_samples(
-                    val_split, predictions, names, out / "samples.png", n=recipe.sample_images
-                )
-        distributed.barrier(ctx)
-    log.event({"event": "end", "best": best, "epochs": len(history)})
-    return TrainResult(out, best, history, model)
+
+    def _write_config(self) -> None:
+        if not self.ctx.is_main:
+            return
+        (self.out / "weights").mkdir(parents=True, exist_ok=True)
+        config = {
+            "data": str(self.data),
+            "world_size": self.ctx.world_size,
+            "weights_note": self.weights_note,
+            **to_dict(self.recipe),
+        }
+        (self.out / "config.yaml").write_text(
+            yaml.safe_dump(config, sort_keys=False), encoding="utf-8"
+        )
+
+
+def _make_optimizer(model: torch.nn.Module, recipe: TrainRecipe) -> torch.optim.Optimizer:
+    params = [p for p in model.parameters() if p.requires_grad]
+    opt = recipe.optimizer
+    if opt.name == "sgd":
+        return torch.optim.SGD(
+            params, lr=opt.lr, momentum=opt.momentum, weight_decay=opt.weight_decay
+        )
+    return torch.optim.AdamW(params, lr=opt.lr, weight_decay=opt.weight_decay)
 
 
 def _recipe_from(saved: dict) -> TrainRecipe:
