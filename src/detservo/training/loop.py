@@ -304,6 +304,11 @@ class Trainer:
                 loss_sum += loss
                 ips = seen * ctx.world_size / (time.perf_counter() - t0)
                 progress.update(task, advance=1, loss=loss_sum / n, lr=lr, ips=ips)
+                if not progress.console.is_terminal and ctx.is_main and n % 20 == 0:
+                    # no live bar in a log file: a plain line every 20 steps instead
+                    progress.console.print(
+                        f"epoch {self.epoch + 1} step {n}/{steps} loss {loss_sum / n:.3f} lr {lr:.2e} {ips:.1f} img/s"
+                    )
         epoch_s = time.perf_counter() - t0
         distributed.sync_buffers(ctx, self.model)
         mean_loss, ips = distributed.mean_over_ranks(ctx, [loss_sum / max(n, 1), seen / epoch_s])
