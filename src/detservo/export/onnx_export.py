@@ -170,7 +170,7 @@ def add_metadata(path: Path, metadata: dict[str, str]) -> None:
 
 
 def check_parity(model, onnx_path: Path, card: dict, frames: list[np.ndarray]):
-    from detservo.export.parity import ParityResult, compare_detections
+    from detservo.export.parity import ParityResult, compare_detections, compare_raw
     from detservo.export.runtime import OnnxModel
     from detservo.export.torch_model import torch_detect
     from detservo.training.registry import set_inference_limits
@@ -180,10 +180,24 @@ def check_parity(model, onnx_path: Path, card: dict, frames: list[np.ndarray]):
     runtime = OnnxModel(onnx_path, card=card, score_threshold=PARITY_FLOOR)
     n = 0
     box = score = 0.0
+    raw = None
+    if card["graph"] == "ssd-raw":
+        import torch
+
+        from detservo.export.graph import SSDRawGraph
+
+        raw = SSDRawGraph(model, runtime.height, runtime.width).eval()
     for k, frame in enumerate(frames):
+        where = f"sample frame {k}"
+        if raw is not None:
+            x = runtime.preprocess(frame, "RGB")
+            with torch.inference_mode():
+                ref = [t.numpy() for t in raw(torch.from_numpy(x))]
+            bd, sd = compare_raw(ref, runtime.run_graph(x), where)
+            box, score = max(box, bd), max(score, sd)
         a = torch_detect(model, frame)
         b = runtime(frame)
-        m, bd, sd = compare_detections(a, b, PARITY_FLOOR, cap, where=f"sample frame {k}")
+        m, bd, sd = compare_detections(a, b, PARITY_FLOOR, cap, where=where)
         n, box, score = n + m, max(box, bd), max(score, sd)
     return ParityResult(len(frames), n, box, score)
 

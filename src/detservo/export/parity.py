@@ -5,6 +5,10 @@ with the same class, every box coordinate within ``box_tol`` pixels (frame pixel
 and the score within ``score_tol``. Detections whose score lies within
 ``score_tol`` of the score floor (or of the last kept score when the per-image cap
 is reached) may be present on one side only: rounding moves them across the edge.
+So may detections in an exact tie (another detection of the same class and list
+within 1e-6 in score): which of several equal-score boxes NMS keeps is arbitrary.
+For the ``ssd-raw`` graph the raw outputs (every anchor's box and scores) are
+compared as well, which ties cannot blur.
 """
 
 from __future__ import annotations
@@ -42,10 +46,29 @@ class ParityError(DetservoError):
     pass
 
 
-def _unmatched_ok(score: float, floor: float, cap_edge: float | None) -> bool:
+TIE = 1e-6
+
+
+def _unmatched_ok(d: RawDetections, i: int, floor: float, cap_edge: float | None) -> bool:
+    score = float(d.scores[i])
     if score <= floor + SCORE_TOL:
         return True
-    return cap_edge is not None and score <= cap_edge + SCORE_TOL
+    if cap_edge is not None and score <= cap_edge + SCORE_TOL:
+        return True
+    tied = (d.class_ids == d.class_ids[i]) & (np.abs(d.scores - score) <= TIE)
+    return int(tied.sum()) > 1
+
+
+def compare_raw(a: list[np.ndarray], b: list[np.ndarray], where: str) -> tuple[float, float]:
+    """Raw ssd graph outputs (boxes (A, 4) input pixels, scores (A, C)) within the tolerances."""
+    box = float(np.abs(a[0] - b[0]).max())
+    score = float(np.abs(a[1] - b[1]).max())
+    if box > BOX_TOL or score > SCORE_TOL:
+        raise ParityError(
+            f"parity failed: raw graph outputs differ by {box:.3g} px / {score:.3g} in score",
+            where=where,
+        )
+    return box, score
 
 
 def compare_detections(
@@ -70,7 +93,7 @@ def compare_detections(
             n += 1
             max_box = max(max_box, float(np.abs(b.boxes[j] - a.boxes[i]).max()))
             max_score = max(max_score, abs(float(b.scores[j] - a.scores[i])))
-        elif not _unmatched_ok(float(a.scores[i]), floor, edge_a):
+        elif not _unmatched_ok(a, int(i), floor, edge_a):
             raise ParityError(
                 f"parity failed: torch detection class {int(a.class_ids[i])} score "
                 f"{a.scores[i]:.4f} box {np.round(a.boxes[i], 2).tolist()} has no ONNX match "
@@ -78,7 +101,7 @@ def compare_detections(
                 where=where,
             )
     for j in np.flatnonzero(~used):
-        if not _unmatched_ok(float(b.scores[j]), floor, edge_b):
+        if not _unmatched_ok(b, int(j), floor, edge_b):
             raise ParityError(
                 f"parity failed: ONNX detection class {int(b.class_ids[j])} score "
                 f"{b.scores[j]:.4f} box {np.round(b.boxes[j], 2).tolist()} has no torch match",

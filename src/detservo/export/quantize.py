@@ -47,7 +47,7 @@ def int8_path(onnx_path: Path) -> Path:
 
 
 def quantize_export(
-    onnx_path: str | Path, calib: str | Path, threads: int = 2, seed: int = 0
+    onnx_path: str | Path, calib: str | Path, threads: int = 2, measure_speed: bool = True
 ) -> dict:
     """Quantise ``onnx_path`` (fp32, with its card) using the images under ``calib``."""
     import onnx
@@ -91,7 +91,7 @@ def quantize_export(
         card["sha256"] = sha256_file(tmp_out)
         tmp_out.replace(out)
     int8 = OnnxModel(out, card=card, threads=threads)
-    speed = compare_speed(fp32, int8, frames[0])
+    speed = compare_speed(fp32, int8, frames[0]) if measure_speed else None
     card["parity"] = agreement(fp32, int8, frames[:8])
     card["quantisation"] = {
         "format": "QDQ static, weights int8 per channel, activations uint8, MinMax",

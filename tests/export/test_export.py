@@ -1,0 +1,186 @@
+"""ONNX export: the card, the metadata contract, parity with torch, refusals, INT8."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import onnx
+import pytest
+
+from detservo.errors import DetservoError
+from detservo.export.card import sha256_file
+from detservo.export.parity import ParityError, compare_detections
+from detservo.export.runtime import OnnxModel, RawDetections, batched_nms
+
+
+def test_export_writes_model_card_and_metadata(exported, ssd_checkpoint):
+    path, _ = exported
+    m = onnx.load(str(path))
+    assert max(o.version for o in m.opset_import if o.domain in ("", "ai.onnx")) >= 17
+    meta = {p.key: p.value for p in m.metadata_props}
+    assert json.loads(meta["detservo.classes"]) == ["disc", "block", "wedge"]
+    assert json.loads(meta["detservo.input_size"]) == [320, 320]
+    assert json.loads(meta["detservo.preprocessing"])["colour"] == "RGB"
+    dims = [d.dim_value for d in m.graph.input[0].type.tensor_type.shape.dim]
+    assert dims == [1, 3, 320, 320]  # fixed input size
+    on_disk = json.loads(path.with_suffix(".json").read_text())
+    assert on_disk["sha256"] == sha256_file(path)
+    assert on_disk["classes"][2] == {"name": "wedge", "width": 0.0585, "height": 0.02}
+    assert on_disk["graph"] == "ssd-raw"
+    assert on_disk["provenance"]["checkpoint_sha256"] == sha256_file(ssd_checkpoint)
+    p = on_disk["parity"]
+    assert p["detections_compared"] > 0
+    assert p["max_box_diff_px"] <= 1.0 and p["max_score_diff"] <= 1e-3
+
+
+def test_detector_loads_without_torch_and_finds_boxes(exported):
+    path, _ = exported
+    code = f"""
+import sys
+class Block:
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] in ('torch', 'torchvision', 'albumentations', 'pycocotools'):
+            raise ImportError('blocked: ' + name)
+sys.meta_path.insert(0, Block())
+import numpy as np
+from detservo.servo.detector import Detector
+d = Detector({str(path)!r}, colour='BGR', score_threshold=0.01)
+frame = np.random.default_rng(0).integers(0, 256, (480, 640, 3), dtype=np.uint8)
+dets = d(frame)
+assert dets and all(0 <= v <= 640 for x in dets for v in x.box[::2]), dets[:3]
+assert all(0 <= v <= 480 for x in dets for v in x.box[1::2])
+assert [c.name for c in d.classes] == ['disc', 'block', 'wedge'] and d.classes[0].width == 0.04
+assert not [m for m in sys.modules if m.startswith('torch')]
+print('ok', len(dets))
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.startswith("ok")
+
+
+def test_wrong_checksum_or_class_list_is_refused(exported):
+    path, _ = exported
+    card_file = path.with_suffix(".json")
+    good = json.loads(card_file.read_text())
+    # another class list in the card (checksum still right): the ONNX metadata disagrees
+    bad = json.loads(json.dumps(good))
+    bad["classes"][0]["name"] = "cone"
+    card_file.write_text(json.dumps(bad))
+    with pytest.raises(DetservoError, match=r"refused: detservo\.classes") as info:
+        OnnxModel(path)
+    assert "\n" not in str(info.value)
+    # a changed ONNX file (one byte in the middle): the checksum disagrees
+    card_file.write_text(json.dumps(good))
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with pytest.raises(DetservoError, match="refused: sha256"):
+        OnnxModel(path)
+    card_file.unlink()
+    with pytest.raises(DetservoError, match="card not found"):
+        OnnxModel(path)
+
+
+def test_detector_frame_colour_and_size(exported):
+    from detservo.servo.detector import Detector
+
+    path, _ = exported
+    d = Detector(path, colour="BGR", score_threshold=0.01)
+    rgb = np.random.default_rng(1).integers(0, 256, (240, 320, 3), dtype=np.uint8)
+    from_bgr = d(np.ascontiguousarray(rgb[:, :, ::-1]))
+    from_rgb = d(rgb, colour="RGB")
+    assert from_bgr == from_rgb and from_bgr
+    # a frame twice the size (nearest-neighbour upscale of the same picture) gives boxes at twice the pixels
+    big = np.repeat(np.repeat(rgb, 2, axis=0), 2, axis=1)
+    small_raw = d.model(rgb, "RGB")
+    # the model sees the same 320 x 320 input from both only if the resize agrees; compare the
+    # scale mapping directly instead: the postprocess maps input pixels to frame pixels
+    out = d.model.postprocess(d.model.run_graph(d.model.preprocess(rgb, "RGB")), big.shape)
+    np.testing.assert_allclose(out.boxes, small_raw.boxes * 2)
+    with pytest.raises(DetservoError, match="uint8"):
+        d(rgb.astype(np.float32))
+
+
+def test_compare_detections_tolerances():
+    a = RawDetections(
+        np.array([[10.0, 10, 50, 50], [60, 60, 90, 90]]), np.array([0, 1]), np.array([0.9, 0.5])
+    )
+    near = RawDetections(a.boxes + 0.5, a.class_ids, a.scores + 5e-4)
+    assert compare_detections(a, near, 0.01, 100, "x")[0] == 2
+    with pytest.raises(ParityError, match="no ONNX match"):
+        compare_detections(
+            a,
+            RawDetections(a.boxes + np.array([0, 0, 2, 0]), a.class_ids, a.scores),
+            0.01,
+            100,
+            "x",
+        )
+    with pytest.raises(ParityError):
+        compare_detections(a, RawDetections(a.boxes, np.array([0, 2]), a.scores), 0.01, 100, "x")
+    # a detection just above the floor may be on one side only
+    edge = RawDetections(
+        np.vstack([a.boxes, [[0, 0, 5, 5]]]), np.array([0, 1, 2]), np.array([0.9, 0.5, 0.0105])
+    )
+    assert compare_detections(edge, a, 0.01, 100, "x")[0] == 2
+
+
+def test_export_fails_loudly_when_onnx_disagrees(exported, ssd_checkpoint, toy_ds, monkeypatch):
+    from detservo.export import onnx_export, runtime
+    from detservo.export.torch_model import load_torch_model
+
+    real = runtime.OnnxModel.postprocess
+
+    def shifted(self, outputs, shape):
+        d = real(self, outputs, shape)
+        return RawDetections(d.boxes + 1.5, d.class_ids, d.scores)
+
+    path, card = exported
+    model, _ = load_torch_model(ssd_checkpoint)
+    frames = onnx_export.sample_frames(toy_ds / "images", n=1)
+    assert onnx_export.check_parity(model, path, card, frames).compared > 0
+    monkeypatch.setattr(runtime.OnnxModel, "postprocess", shifted)
+    with pytest.raises(ParityError, match="parity failed: torch detection"):
+        onnx_export.check_parity(model, path, card, frames)
+
+
+def test_batched_nms_matches_torchvision():
+    import torch
+    from torchvision.ops import batched_nms as tv_batched_nms
+
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(0, 100, (300, 2))
+    wh = rng.uniform(5, 40, (300, 2))
+    boxes = np.hstack([xy, xy + wh])
+    scores = rng.uniform(0, 1, 300)
+    labels = rng.integers(0, 3, 300)
+    ours = batched_nms(boxes, scores, labels, 0.55)
+    ref = tv_batched_nms(torch.tensor(boxes), torch.tensor(scores), torch.tensor(labels), 0.55)
+    assert ours.tolist() == ref.tolist()
+
+
+def test_int8_keeps_box_head_float_and_loads(exported, toy_ds):
+    from detservo.export.quantize import quantize_export
+
+    path, _ = exported
+    card = quantize_export(path, toy_ds / "images", measure_speed=False)
+    q = path.with_name("fast-int8.onnx")
+    assert card["sha256"] == sha256_file(q)
+    m = onnx.load(str(q))
+    qnodes = [n for n in m.graph.node if n.op_type == "QuantizeLinear"]
+    assert qnodes and all("regression_head" not in n.name for n in qnodes)
+    convs = {n.name: n for n in m.graph.node if n.op_type == "Conv"}
+    producers = {o: n for n in m.graph.node for o in n.output}
+    reg = [n for name, n in convs.items() if "/head/regression_head/" in name]
+    assert reg and all(
+        producers[n.input[1]].op_type != "DequantizeLinear" if n.input[1] in producers else True
+        for n in reg
+    )
+    backbone = [n for name, n in convs.items() if name.startswith("/backbone/")]
+    assert any(
+        n.input[1] in producers and producers[n.input[1]].op_type == "DequantizeLinear"
+        for n in backbone
+    )
+    assert card["quantisation"]["calibration"]["images"] == 8
+    dets = OnnxModel(q, score_threshold=0.01)(np.zeros((120, 160, 3), np.uint8))
+    assert dets.boxes.shape[1] == 4
