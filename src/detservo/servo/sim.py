@@ -1,0 +1,514 @@
+"""The synthetic kinematic robot: one grasping attempt in the scene world, closed loop.
+
+What is simulated (all seeded, one generator per part derived from the attempt seed):
+
+- **Base**: :class:`~detservo.servo.drive.OmniBase`, the servo's velocity command
+  integrated through the drive's own ramps every 20 ms, with slip (true pose) and a
+  systematic odometry scale error (odometry pose). Map = odometry frame at the start.
+- **Search**: :class:`~detservo.servo.navigation.NavigationStandIn` drives from the
+  odometry pose to the goal with arrival scatter; the true pose moves by the same steps.
+- **Gripper**: :class:`~detservo.servo.controllers.GripperAxes`, the three stepper axes
+  at step resolution, travel-limited; targets are sent when the servo says so.
+- **Camera**: on the gripper carriage (:func:`~detservo.servo.kinematics.T_odom_camera`
+  at the *true* pose). The servo runs every ``control_period_s`` (0.066 s, every second
+  frame of the 30 Hz stream) on the newest frame, captured at the cycle time, with the
+  odometry of that instant; frames the servo would drop are not rendered.
+- **Detector**: ``oracle`` (:class:`~detservo.servo.oracle.OracleDetector`, analytic or
+  on the rendered frame) or any ``rgb -> detections`` callable (the exported model).
+
+Grasp rules (simple and stated; ``p`` is the end-effector reference point of
+:func:`~detservo.servo.kinematics.end_effector_in_base`, the lowest point of the
+gripper, true frame; machine coordinates ``(x_m, y_m)``):
+
+- *pick* succeeds when, as the fingers start closing, ``|p_xy - axis_xy| <= pick_tol_xy``
+  (0.010 m) from the workpiece axis and ``bottom - pick_z_below <= p_z <= top``
+  (``pick_z_below`` = 0.02 m: the shipped config's "down" pose is clamped at z travel 0,
+  which puts ``p`` 7 mm under the workpiece's bottom). The workpiece is then held:
+  its pose follows ``p`` and the oracle no longer reports it.
+- *put* succeeds when, as the fingers open, the held workpiece's centre ``p_xy`` is
+  within the surface's bounds (belt end: ``L - 0.06 <= s x_m <= L - r + 0.005``,
+  ``|y_m| <= 0.01``; slide: ``0.15 <= x_m <= 0.245``, ``|y_m - o_slide| <= 0.012``;
+  L = 0.175 m, r = 0.02 m, s = +1 input / -1 output) and its bottom (``p_z +
+  held_bottom_above_p``, 7 mm, where a pick holds it) is between 5 mm below and 40 mm
+  above the surface.
+- *collision*: the base disc (radius 0.225 m) overlaps a machine footprint while the
+  servo drives (Search is left out: the navigation stand-in draws straight lines
+  through anything, a real planner would not), or ``p`` is inside a machine's
+  footprint lower than ``belt_top - 0.02`` m. A collision ends the attempt as a failure.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from detservo.errors import DetservoError
+from detservo.geometry.camera import Camera
+from detservo.geometry.planar import Pose2, compose, relative, wrap_angle
+from detservo.geometry.transforms import make_T, planar_pose
+from detservo.scene.layout import Layout, build_world, load_layout
+from detservo.scene.world import (
+    BELT_TOP,
+    MPS_LENGTH_X,
+    MPS_WIDTH_Y,
+    SLIDE_OFFSET,
+    SLIDE_TOP,
+    add_workpiece,
+    workpiece_spots,
+)
+from detservo.servo.api import VisualServo
+from detservo.servo.collision import base_clearance
+from detservo.servo.controllers import GripperAxes
+from detservo.servo.drive import DriveNoise, OmniBase
+from detservo.servo.kinematics import T_odom_camera, end_effector_in_base
+from detservo.servo.navigation import NavConfig, NavigationStandIn
+from detservo.servo.oracle import OracleConfig, OracleDetector
+from detservo.servo.robot import RobotConfig, load_robot
+from detservo.servo.targets import (
+    MachineGeometry,
+    Task,
+    base_target,
+    gripper_target,
+    interface_in_machine,
+)
+
+SHELF_SPOT = {"shelf-left": "shelf2", "shelf-middle": "shelf1", "shelf-right": "shelf0"}
+WP_RADIUS = 0.02
+
+
+@dataclass(frozen=True)
+class GraspRules:
+    """The stated grasp/put/collision rules of the module docstring (m)."""
+
+    pick_tol_xy: float = 0.010
+    pick_z_below: float = 0.020
+    held_bottom_above_p: float = 0.007
+    put_below: float = 0.005
+    put_above: float = 0.040
+    gripper_floor_below_belt: float = 0.02
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """One attempt's world: noise of base, navigation, placement and oracle; time limit."""
+
+    t_max: float = 90.0  # s
+    slip: float = 0.0  # 1, per-axis relative slip (std)
+    odom_scale: tuple[float, float, float] = (0.01, 0.01, 0.01)  # 1, odometry scale error
+    nav: NavConfig = field(default_factory=NavConfig)
+    placement_sigma: float = 0.005  # m, workpiece placement scatter per axis
+    oracle: OracleConfig = field(default_factory=OracleConfig)
+    render: bool = False  # oracle on rendered frames (and frames for video)
+    rules: GraspRules = field(default_factory=GraspRules)
+
+
+@dataclass
+class Cycle:
+    """One control cycle of the trace (true frame unless named odom)."""
+
+    t: float
+    state: str
+    step: str | None
+    pose: tuple[float, float, float]
+    odom: tuple[float, float, float]
+    gripper: np.ndarray
+    gripper_target: np.ndarray | None
+    base_velocity: np.ndarray
+    base_error: np.ndarray  # true base pose vs true base target, target frame (x, y, yaw)
+    gripper_error: np.ndarray  # true end effector vs true gripper target, base frame
+    detections: int
+    measured: bool
+
+
+@dataclass
+class SimResult:
+    success: bool
+    outcome: str
+    time_s: float
+    task: str
+    start: int | None
+    transitions: list[dict]
+    trace: list[Cycle]
+    grasp_error_m: float
+    min_clearance_m: float
+    method: str
+
+    def to_json(self) -> dict:
+        """The sim log (DESIGN.md schema plus details)."""
+        return {
+            "success": self.success,
+            "time_s": self.time_s,
+            "task": self.task,
+            "start": self.start,
+            "transitions": self.transitions,
+            "outcome": self.outcome,
+            "method": self.method,
+            "grasp_error_m": self.grasp_error_m,
+            "min_clearance_m": self.min_clearance_m,
+            "trace": [
+                {
+                    "t": c.t,
+                    "state": c.state,
+                    "step": c.step,
+                    "pose": list(c.pose),
+                    "odom": list(c.odom),
+                    "gripper": c.gripper.tolist(),
+                    "base_velocity": c.base_velocity.tolist(),
+                    "base_error": c.base_error.tolist(),
+                    "gripper_error": c.gripper_error.tolist(),
+                    "detections": c.detections,
+                    "measured": c.measured,
+                }
+                for c in self.trace
+            ],
+        }
+
+
+FrameSink = Callable[[np.ndarray, list, object], None]
+
+
+class Simulation:
+    """One attempt of ``task`` from ``start_pose`` in ``layout``.
+
+    ``detector``: ``"oracle"`` or a callable ``rgb -> detections`` (rendering is then on).
+    ``method``: ``"vs"`` (:class:`VisualServo`) or ``"open-loop"``
+    (:class:`~detservo.servo.openloop.OpenLoopGrasp`). ``frame_sink(rgb, dets, out)`` gets
+    every rendered frame (for video).
+    """
+
+    def __init__(
+        self,
+        task: Task | str,
+        start_pose: Pose2,
+        layout: Layout | str = "paper-evaluation",
+        robot: RobotConfig | None = None,
+        cfg: SimConfig | None = None,
+        seed: int = 0,
+        detector: str | Callable = "oracle",
+        method: str = "vs",
+        start_index: int | None = None,
+        frame_sink: FrameSink | None = None,
+        baseline=None,
+        holding: bool | None = None,
+    ):
+        self.task = task if isinstance(task, Task) else Task.parse(task)
+        self.layout = layout if isinstance(layout, Layout) else load_layout(layout)
+        self.robot = robot or load_robot()
+        self.cfg = cfg or SimConfig()
+        self.seed = int(seed)
+        self.method = method
+        self.start_index = start_index
+        self.frame_sink = frame_sink
+        self.model = None if detector == "oracle" else detector
+        if self.model is not None and not callable(self.model):
+            raise DetservoError(f"detector must be 'oracle' or a callable, got {detector!r}")
+        self.render_frames = self.cfg.render or self.model is not None or frame_sink is not None
+        names = [m.name for m in self.layout.machines]
+        if self.task.machine not in names:
+            raise DetservoError(
+                f"machine {self.task.machine!r} is not in layout {self.layout.name!r} "
+                f"(machines: {', '.join(names)})"
+            )
+        ss = np.random.SeedSequence(self.seed).spawn(5)
+        self._rng_place = np.random.default_rng(ss[0])
+        self.world, self.T_world_machines = build_world(self.layout)
+        self.machine_poses: dict[str, Pose2] = {
+            m.name: (m.x, m.y, m.yaw) for m in self.layout.machines
+        }
+        self.M = self.machine_poses[self.task.machine]
+        self.geo = MachineGeometry()
+        self.start_pose = tuple(float(v) for v in start_pose)
+        self._place_workpieces()
+        cam = self.robot.camera
+        self.oracle = OracleDetector(
+            self.world, cam.K, (cam.width, cam.height), self.cfg.oracle, seed=ss[1]
+        )
+        self.base = OmniBase(
+            self.robot.base.drive,
+            self.start_pose,  # type: ignore[arg-type]
+            DriveNoise(self.cfg.slip, tuple(self.cfg.odom_scale)),
+            seed=ss[2],
+        )
+        self.nav = NavigationStandIn(self.cfg.nav, seed=ss[3])
+        self.grip = GripperAxes(self.robot.gripper, t=0.0)
+        self._rng_sensors = np.random.default_rng(ss[4])
+        if method == "vs":
+            self.controller = VisualServo(self.robot)
+        elif method == "open-loop":
+            from detservo.servo.openloop import OpenLoopGrasp, load_baseline
+
+            self.controller = OpenLoopGrasp(self.robot, baseline or load_baseline())
+        else:
+            raise DetservoError(f"method must be 'vs' or 'open-loop', got {method!r}")
+        self.holding = self.task.action == "put" if holding is None else holding
+
+    # ------------------------------------------------------------------ world set-up
+    def _place_workpieces(self) -> None:
+        """The task's workpiece (picks) at its spot with placement scatter."""
+        self.wp = None
+        if self.task.action != "pick":
+            return
+        mtype = self.layout.machine(self.task.machine).type
+        spots = workpiece_spots(self.T_world_machines[self.task.machine], mtype)
+        key = SHELF_SPOT.get(self.task.place, self.task.place)
+        if key not in spots:
+            raise DetservoError(f"{self.task.machine} ({mtype}) has no spot {self.task.place!r}")
+        j = self._rng_place.normal(0.0, self.cfg.placement_sigma, 2)
+        T = spots[key] @ make_T(t=(j[0], j[1], 0.0))
+        self.wp = add_workpiece(self.world, T, base="red")
+
+    def true_support(self) -> np.ndarray:
+        """The task's true support point (world): the workpiece's bottom centre for a
+        pick, the face's support point of :class:`MachineGeometry` for a put."""
+        if self.wp is not None and self.task.action == "pick":
+            return self.wp.T_world_object[:3, 3].copy()
+        p_m, _ = interface_in_machine(self.task, self.geo)
+        x, y, _ = compose(self.M, (float(p_m[0]), float(p_m[1]), 0.0))
+        return np.array([x, y, p_m[2]])
+
+    # ------------------------------------------------------------------ sensing
+    def ee_world(self) -> np.ndarray:
+        ee = end_effector_in_base(self.grip.position, self.robot)
+        x, y, _ = compose(self.base.pose, (float(ee[0]), float(ee[1]), 0.0))
+        return np.array([x, y, ee[2]])
+
+    def camera_pose(self) -> np.ndarray:
+        return T_odom_camera(self.base.pose, self.grip.position, self.robot)
+
+    def detect(self):
+        """Detections of the frame at the true camera pose; (dets, rgb or None)."""
+        T = self.camera_pose()
+        if not self.render_frames:
+            return self.oracle.analytic(T), None
+        from detservo.scene.render import render
+
+        cam = self.robot.camera
+        camera = Camera(cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, T_world_camera=T)
+        res = render(self.world, camera)
+        if self.model is not None:
+            return list(self.model(res.rgb)), res.rgb
+        return self.oracle.from_render(res), res.rgb
+
+    def lidar_scan(self, lc) -> np.ndarray:
+        """2D laser hit points (N, 2) in the true base frame, ray-cast against every
+        machine footprint, range noise N(0, range_sigma^2) (the open-loop baseline)."""
+        from detservo.servo.openloop import footprint_segments, ray_cast
+
+        x, y, yaw = self.base.pose
+        rel = np.arange(-0.5 * lc.fov, 0.5 * lc.fov + 1e-12, lc.angle_step)
+        segs = np.concatenate(
+            [footprint_segments(M, self.geo.footprint) for M in self.machine_poses.values()]
+        )
+        r = ray_cast((x, y), yaw + rel, segs, lc.max_range)
+        r = r + self._rng_sensors.normal(0.0, lc.range_sigma, len(r))
+        ok = np.isfinite(r)
+        return np.c_[r[ok] * np.cos(rel[ok]), r[ok] * np.sin(rel[ok])]
+
+    def depth_measure(self, dc):
+        """The open-loop baseline's depth/ICP stage as a measurement model: the true
+        support point and face normal in the true base frame plus the stated noise, or
+        None with probability ``fail_prob``."""
+        rng = self._rng_sensors
+        fail = rng.random() < dc.fail_prob
+        noise = rng.normal(0.0, 1.0, 4) * np.array(
+            [dc.sigma_forward, dc.sigma_lateral, dc.sigma_z, dc.sigma_yaw]
+        )
+        if fail:
+            return None
+        p = self.true_support()
+        q = relative(self.base.pose, (float(p[0]), float(p[1]), 0.0))
+        _, n_yaw_m = interface_in_machine(self.task, self.geo)
+        n_b = float(wrap_angle(self.M[2] + n_yaw_m - self.base.pose[2]))
+        return np.array([q[0] + noise[0], q[1] + noise[1], p[2] + noise[2]]), n_b + noise[3]
+
+    # ------------------------------------------------------------------ rules
+    def _machine_local(self, p_world, name: str) -> np.ndarray:
+        x, y, _ = relative(self.machine_poses[name], (float(p_world[0]), float(p_world[1]), 0.0))
+        return np.array([x, y, p_world[2]])
+
+    def gripper_collision(self) -> str | None:
+        p = self.ee_world()
+        for name in self.machine_poses:
+            q = self._machine_local(p, name)
+            inside = abs(q[0]) <= MPS_LENGTH_X / 2 and abs(q[1]) <= MPS_WIDTH_Y / 2
+            if inside and q[2] < BELT_TOP - self.cfg.rules.gripper_floor_below_belt:
+                return f"gripper hit {name} (end effector at z {q[2]:.3f} m inside its body)"
+        return None
+
+    def base_collision(self) -> tuple[float, str | None]:
+        r = self.robot.base.drive.radius
+        worst, hit = math.inf, None
+        for name, M in self.machine_poses.items():
+            d = base_clearance(self.base.pose, r, M, self.geo.footprint)
+            if d < worst:
+                worst = d
+            if d <= 0:
+                hit = f"base hit {name} (overlap {-1e3 * d:.0f} mm)"
+        return worst, hit
+
+    def check_pick(self) -> tuple[bool, float, str]:
+        ru = self.cfg.rules
+        p = self.ee_world()
+        bottom = self.wp.T_world_object[:3, 3]
+        top = bottom[2] + self.wp.size[2]
+        d = float(np.hypot(*(p[:2] - bottom[:2])))
+        if d > ru.pick_tol_xy:
+            return False, d, f"pick missed: fingers {1e3 * d:.1f} mm from the workpiece axis"
+        if not (bottom[2] - ru.pick_z_below <= p[2] <= top):
+            return False, d, f"pick missed: fingers at height {p[2] - bottom[2]:+.3f} m"
+        return True, d, "picked"
+
+    def check_put(self) -> tuple[bool, float, str]:
+        ru = self.cfg.rules
+        p = self.ee_world()
+        q = self._machine_local(p, self.task.machine)
+        bottom = p[2] + ru.held_bottom_above_p
+        L = MPS_LENGTH_X / 2
+        if self.task.place == "slide":
+            ok_xy = 0.15 <= q[0] <= 0.245 and abs(q[1] - SLIDE_OFFSET) <= 0.012
+            surface = SLIDE_TOP
+        else:
+            s = 1.0 if self.task.place == "input" else -1.0
+            ok_xy = L - 0.06 <= s * q[0] <= L - WP_RADIUS + 0.005 and abs(q[1]) <= 0.01
+            surface = BELT_TOP
+        _, n_yaw_m = interface_in_machine(self.task, self.geo)
+        n_yaw = float(wrap_angle(self.M[2] + n_yaw_m))
+        target = gripper_target(self.true_support(), self.task, n_yaw, self.robot.targets)
+        d = float(np.hypot(*(p[:2] - target[:2])))
+        if not ok_xy:
+            return False, d, f"put off bounds: released at machine ({q[0]:.3f}, {q[1]:.3f}) m"
+        h = bottom - surface
+        if not (-ru.put_below <= h <= ru.put_above):
+            return False, d, f"put off bounds: released {1e3 * h:.0f} mm above the surface"
+        return True, d, "put"
+
+    # ------------------------------------------------------------------ errors for plots
+    def true_errors(self, support: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        _, n_yaw_m = interface_in_machine(self.task, self.geo)
+        n_yaw = float(wrap_angle(self.M[2] + n_yaw_m))
+        off = self.robot.targets
+        g = gripper_target(support, self.task, n_yaw, off)
+        bt = base_target(g, n_yaw, off)
+        e = relative(bt, self.base.pose)
+        ee = self.ee_world()
+        c, s = math.cos(self.base.pose[2]), math.sin(self.base.pose[2])
+        d = g - ee
+        ge = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]])
+        return np.array(e), ge
+
+    # ------------------------------------------------------------------ the loop
+    def run(self) -> SimResult:
+        robot, cfg = self.robot, self.cfg
+        dt = robot.base.control_period_s
+        ctrl = self.controller
+        ctrl.start(self.task, self.M, 0.0)
+        support = self.true_support()
+        trace: list[Cycle] = []
+        outcome, ok, err = "time limit", False, math.nan
+        min_clear = math.inf
+        nav_run, nav_t0, nav_goal, status = None, 0.0, None, "active"
+        grasp_checked = False
+        t = 0.0
+        out = None
+        while t <= cfg.t_max + 1e-9:
+            dets, rgb = self.detect()
+            odom, g = self.base.odometry, self.grip.position
+            if self.method == "vs":
+                out = ctrl.step(t, odom, g, detections=dets, nav_status=status)
+            else:
+                out = ctrl.step(t, odom, g, sensors=self, nav_status=status)
+            be, ge = self.true_errors(support)
+            trace.append(
+                Cycle(
+                    t,
+                    out.state,
+                    out.step,
+                    self.base.pose,
+                    odom,
+                    g,
+                    out.gripper_target,
+                    np.asarray(out.base_velocity, float),
+                    be,
+                    ge,
+                    len(dets),
+                    bool(out.measured),
+                )
+            )
+            if rgb is not None and self.frame_sink is not None:
+                self.frame_sink(rgb, dets, out)
+            # grasp rules, as the fingers start to move
+            if not grasp_checked and out.fingers is not None:
+                grasp_checked = True
+                if self.task.action == "pick":
+                    gok, err, why = self.check_pick()
+                    if gok:
+                        self.oracle.hidden.add(self.wp.instance)
+                        self.holding = True
+                else:
+                    gok, err, why = self.check_put()
+                    self.holding = False
+                if not gok:
+                    outcome = why
+            if out.finished:
+                if out.success and grasp_checked and outcome in ("time limit",):
+                    ok, outcome = True, "picked" if self.task.action == "pick" else "put"
+                elif not out.success:
+                    outcome = f"servo failed: {out.reason}"
+                break
+            # collisions end the attempt
+            hit = self.gripper_collision()
+            if out.state != "Search":
+                clear, bhit = self.base_collision()
+                min_clear = min(min_clear, clear)
+                hit = hit or bhit
+            if hit:
+                outcome = f"collision: {hit}"
+                break
+            # act
+            if out.gripper_send and out.gripper_target is not None:
+                self.grip.set_target(out.gripper_target, t)
+            if out.nav_goal is not None:
+                o = np.array(self.base.odometry)
+                if nav_run is None or nav_goal != out.nav_goal:
+                    nav_run, nav_t0, nav_goal = (
+                        self.nav.plan(tuple(o), out.nav_goal),
+                        t,
+                        out.nav_goal,
+                    )
+                step = np.array(nav_run.pose_at(t + dt - nav_t0)) - o
+                status = nav_run.status_at(t + dt - nav_t0)
+                step[2] = wrap_angle(step[2])
+                tp = np.array(self.base.pose) + step
+                no = o + step
+                tp[2], no[2] = wrap_angle(tp[2]), wrap_angle(no[2])
+                self.base.set_pose(tp, odom=no)
+                self.base.v[:] = 0.0
+                self.base.command((0.0, 0.0, 0.0))
+            else:
+                nav_run, status = None, "active"
+                self.base.command(out.base_velocity)
+                self.base.advance(dt)
+            t += dt
+            self.grip.advance(t)
+            if self.holding and self.wp is not None and self.render_frames:
+                p = self.ee_world()
+                T = planar_pose(
+                    p[0], p[1], self.base.pose[2], z=p[2] + cfg.rules.held_bottom_above_p
+                )
+                self.world.move(self.wp.instance, T)
+        transitions = [tr.to_json() for tr in ctrl.transitions]
+        return SimResult(
+            success=ok,
+            outcome=outcome,
+            time_s=float(trace[-1].t if trace else 0.0),
+            task=str(self.task),
+            start=self.start_index,
+            transitions=transitions,
+            trace=trace,
+            grasp_error_m=float(err),
+            min_clearance_m=float(min_clear),
+            method=self.method,
+        )
