@@ -10,6 +10,10 @@ import pytest
 from detservo.cli import main
 from detservo.datasets.toy import write_toy_darknet
 
+# an exported toy SSDlite model (toy_ds, ssd_checkpoint, exported), shared by export,
+# evaluation and servo tests; built once per session, only when a test asks for it
+pytest_plugins = ["tests.export.fixtures"]
+
 
 @pytest.fixture(scope="session")
 def _toy_darknet_master(tmp_path_factory) -> Path:
