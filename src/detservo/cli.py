@@ -596,6 +596,127 @@ def perf(
     _write_json(out, perf_mod.rows_to_json(rows))
 
 
+@app.command("sim")
+def sim_cmd(
+    model: Annotated[
+        str, typer.Option("--model", "-m", help="Exported model (.onnx) or 'oracle'.")
+    ],
+    task: Annotated[str, typer.Option(help="ACTION:MACHINE:PLACE, e.g. pick:C-BS:output.")],
+    start: Annotated[int, typer.Option(help="Start pose index of the protocol (0-9).")] = 0,
+    seed: Annotated[int, typer.Option(help="Seed of every random part.")] = 0,
+    out: Annotated[Path | None, typer.Option(help="Folder for sim.json, plots, video.")] = None,
+    video: Annotated[bool, typer.Option(help="Write the camera video (needs --out).")] = False,
+    gif: Annotated[bool, typer.Option(help="Video as GIF instead of MP4.")] = False,
+    method: Annotated[str, typer.Option(help="vs or open-loop.")] = "vs",
+    protocol: Annotated[str, typer.Option(help="Protocol whose start poses/layout to use.")] = (
+        "paper-100"
+    ),
+    miss: Annotated[float, typer.Option(help="Oracle miss probability.")] = 0.0,
+    noise: Annotated[float, typer.Option(help="Oracle box noise, px (std).")] = 0.0,
+    false_positives: Annotated[float, typer.Option(help="Oracle false positives per frame.")] = 0.0,
+    slip: Annotated[float, typer.Option(help="Base slip (relative std per axis).")] = 0.0,
+    render: Annotated[bool, typer.Option(help="Oracle on rendered frames.")] = False,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
+):
+    """One simulated grasping attempt: prints outcome, time and transitions; with --out writes
+    sim.json and PNG plots, with --video the camera video.
+
+    Example: detservo sim --model oracle --task pick:C-BS:output --start 3 --out runs/sim --video
+    """
+    import json
+
+    from detservo.servo.simrun import run_sim
+
+    res, paths = run_sim(
+        model,
+        task,
+        start,
+        seed,
+        out,
+        video,
+        method,
+        protocol,
+        miss,
+        noise,
+        false_positives,
+        slip,
+        render,
+        "gif" if gif else "mp4",
+    )
+    if json_out:
+        d = res.to_json()
+        d.pop("trace")
+        typer.echo(json.dumps(d, indent=2))
+        return
+    typer.echo(
+        f"{res.task} from start {start} ({method}): {'SUCCESS' if res.success else 'FAILURE'}"
+        f" ({res.outcome}) in {res.time_s:.1f} s"
+    )
+    for tr in res.transitions:
+        typer.echo(f"  {tr['t']:6.2f} s  {tr['from']} -> {tr['to']}: {tr['reason']}")
+    for p in paths:
+        typer.echo(f"wrote {p}")
+
+
+@app.command("bench")
+def bench_cmd(
+    model: Annotated[
+        str, typer.Option("--model", "-m", help="Exported model (.onnx) or 'oracle'.")
+    ],
+    method: Annotated[str, typer.Option(help="vs, open-loop or both.")] = "both",
+    attempts: Annotated[int | None, typer.Option(help="Only the first N attempts.")] = None,
+    out: Annotated[Path | None, typer.Option(help="Folder for CSV, JSON, table, Figure 5.")] = None,
+    protocol: Annotated[str, typer.Option(help="paper-100, grasping-challenge or a YAML path.")] = (
+        "paper-100"
+    ),
+    seed: Annotated[int, typer.Option(help="Seed of the whole bench.")] = 0,
+    workers: Annotated[
+        int | None, typer.Option(help="Parallel processes (default: cores).")
+    ] = None,
+    miss: Annotated[float, typer.Option(help="Oracle miss probability.")] = 0.0,
+    noise: Annotated[float, typer.Option(help="Oracle box noise, px (std).")] = 0.0,
+    false_positives: Annotated[float, typer.Option(help="Oracle false positives per frame.")] = 0.0,
+    slip: Annotated[float, typer.Option(help="Base slip (relative std per axis).")] = 0.0,
+    render: Annotated[bool, typer.Option(help="Oracle on rendered frames (slower).")] = False,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the results as JSON.")] = False,
+):
+    """The paper's protocol on the simulator for visual servoing and the open-loop baseline:
+    results table (successes, mean/median time per task kind), attempts.csv, Figure 5 PNG.
+
+    Example: detservo bench --model oracle --miss 0.3 --noise 3 --slip 0.1 --out runs/bench
+    """
+    import json
+
+    from detservo.progress import make_progress
+    from detservo.servo import benchmark as bm
+
+    methods = {"both": bm.METHODS, "vs": ("vs",), "open-loop": ("open-loop",)}.get(method)
+    if methods is None:
+        raise DetservoError(f"--method must be vs, open-loop or both, got {method!r}")
+    proto = bm.load_protocol(protocol)
+    cfg = bm.bench_config(miss, noise, false_positives, slip, render)
+    with make_progress() as prog:
+        task_id = prog.add_task(f"bench {proto.name}", total=None)
+
+        def progress(done, total):
+            prog.update(task_id, completed=done, total=total)
+
+        results = bm.run_bench(proto, methods, cfg, model, attempts, workers, seed, progress)
+    paths = bm.write_outputs(out, proto, results) if out is not None else []
+    if json_out:
+        typer.echo(json.dumps(bm.results_json(proto, results), indent=2))
+        return
+    typer.echo(bm.table_markdown(results))
+    if proto.mode == "chain":
+        for m, rows in results.items():
+            typer.echo(
+                f"{m}: total time {sum(r['time_s'] for r in rows):.1f} s, "
+                f"{sum(r['success'] for r in rows)}/{len(rows)} transfers' steps succeeded"
+            )
+    for p in paths:
+        typer.echo(f"wrote {p}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console entry point: run the app, turning DetservoError into one line + exit 1."""
     try:

@@ -217,7 +217,7 @@ class OpenLoopGrasp:
         yaw_b = math.atan2(n_out[1], n_out[0]) + (0.0 if n_yaw_is_input(self.task) else math.pi)
         self.M_est = compose(odom, (float(c_m[0]), float(c_m[1]), float(wrap_angle(yaw_b))))
         support, n_yaw_est = expected_position(self.task, self.M_est, self.geo)
-        g, bt = self._targets_from(support, n_yaw_est)
+        _g, bt = self._targets_from(support, n_yaw_est)
         self.approach = compose(bt, (-self.cfg.approach_offset, 0.0, 0.0))
         self.lidar_info = (len(sel), rms)
         return True

@@ -149,7 +149,7 @@ class OracleDetector:
     def from_render(self, result) -> list[tuple[np.ndarray, int, float]]:
         from detservo.scene.labels import compute_labels
 
-        W, H = self.size
+        _W, _H = self.size
         boxes = []
         for lab in compute_labels(result, self.world, min_size=self.cfg.min_size_px):
             if lab.instance in self.hidden or lab.truncated:

@@ -1,0 +1,252 @@
+"""``detservo bench``: the paper's protocol on the simulator, visual servoing vs open loop.
+
+A protocol (``servo/benchmarks/*.yaml``, strict keys) names a layout, start poses and
+tasks. ``mode: attempts``: attempt ``k`` is start ``k // len(tasks)``, task
+``k % len(tasks)``, each an independent :class:`~detservo.servo.sim.Simulation` with
+seed ``seed * 100003 + k`` (the same seed for both methods, so they meet the same
+workpiece placement, navigation scatter and slip). ``mode: chain``: the tasks run one
+after the other from the end pose of the previous one; the total time is reported.
+
+Attempts run in parallel processes (:class:`concurrent.futures.ProcessPoolExecutor`);
+results do not depend on the number of workers.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from detservo.config import load_config
+from detservo.errors import DetservoError
+from detservo.servo.sim import SimConfig, Simulation
+
+BENCH_DIR = Path(__file__).resolve().parents[3] / "servo" / "benchmarks"
+METHODS = ("vs", "open-loop")
+
+
+@dataclass(frozen=True)
+class Protocol:
+    name: str
+    layout: str
+    mode: Literal["attempts", "chain"]
+    starts: list[tuple[float, float, float]]
+    tasks: list[str]
+
+    def __post_init__(self):
+        if not self.starts or not self.tasks:
+            raise DetservoError(f"protocol {self.name!r} needs starts and tasks")
+
+
+def load_protocol(source: str | Path) -> Protocol:
+    """A protocol YAML path or the name of a shipped one (``paper-100``)."""
+    path = Path(source)
+    if not path.suffix and not path.exists():
+        path = BENCH_DIR / f"{source}.yaml"
+    proto = load_config(Protocol, path)
+    from detservo.servo.targets import Task
+
+    for t in proto.tasks:
+        Task.parse(t)
+    return proto
+
+
+@dataclass(frozen=True)
+class Attempt:
+    index: int
+    start_index: int
+    start: tuple[float, float, float]
+    task: str
+    seed: int
+
+
+def attempts(proto: Protocol, n: int | None = None, seed: int = 0) -> list[Attempt]:
+    total = len(proto.starts) * len(proto.tasks)
+    if n is not None and not 1 <= n <= total:
+        raise DetservoError(f"--attempts must be between 1 and {total}, got {n}")
+    out = []
+    for k in range(total if n is None else n):
+        si, ti = divmod(k, len(proto.tasks))
+        out.append(Attempt(k, si, tuple(proto.starts[si]), proto.tasks[ti], seed * 100003 + k))
+    return out
+
+
+def _row(method: str, a: Attempt, res) -> dict:
+    return {
+        "method": method,
+        "attempt": a.index,
+        "start": a.start_index,
+        "task": a.task,
+        "kind": a.task.split(":")[0],
+        "success": bool(res.success),
+        "time_s": round(float(res.time_s), 4),
+        "outcome": res.outcome,
+        "grasp_error_mm": round(1e3 * res.grasp_error_m, 2)
+        if math.isfinite(res.grasp_error_m)
+        else None,
+        "min_clearance_m": round(res.min_clearance_m, 4)
+        if math.isfinite(res.min_clearance_m)
+        else None,
+        "collision": res.outcome.startswith("collision"),
+        "seed": a.seed,
+    }
+
+
+def _detector(model):
+    if model == "oracle":
+        return "oracle"
+    from detservo.servo.detector import Detector
+
+    return Detector(model, colour="RGB", threads=1)
+
+
+def run_attempt(job) -> dict:
+    """One attempt (top level, so worker processes can run it)."""
+    method, a, layout, cfg, model = job
+    sim = Simulation(
+        a.task,
+        a.start,
+        layout=layout,
+        cfg=cfg,
+        seed=a.seed,
+        detector=_detector(model),
+        method=method,
+        start_index=a.start_index,
+    )
+    return _row(method, a, sim.run())
+
+
+def run_chain(proto: Protocol, method: str, cfg: SimConfig, model="oracle", seed=0) -> list[dict]:
+    """The tasks one after the other, each from the previous end pose (true)."""
+    pose = tuple(proto.starts[0])
+    rows = []
+    det = _detector(model)
+    for k, task in enumerate(proto.tasks):
+        a = Attempt(k, 0, pose, task, seed * 100003 + k)
+        sim = Simulation(
+            task, pose, layout=proto.layout, cfg=cfg, seed=a.seed, detector=det, method=method
+        )
+        res = sim.run()
+        rows.append(_row(method, a, res))
+        pose = res.trace[-1].pose if res.trace else pose
+    return rows
+
+
+def run_bench(
+    proto: Protocol,
+    methods=METHODS,
+    cfg: SimConfig | None = None,
+    model="oracle",
+    n: int | None = None,
+    workers: int | None = None,
+    seed: int = 0,
+    progress=None,
+) -> dict[str, list[dict]]:
+    """``{method: [row per attempt]}``; ``progress(done, total)`` after each attempt."""
+    cfg = cfg or SimConfig()
+    for m in methods:
+        if m not in METHODS:
+            raise DetservoError(f"method must be one of {', '.join(METHODS)}, got {m!r}")
+    if proto.mode == "chain":
+        return {m: run_chain(proto, m, cfg, model, seed) for m in methods}
+    jobs = [(m, a, proto.layout, cfg, model) for m in methods for a in attempts(proto, n, seed)]
+    workers = workers or os.cpu_count() or 1
+    rows: list[dict] = []
+    if workers <= 1:
+        for k, j in enumerate(jobs):
+            rows.append(run_attempt(j))
+            if progress:
+                progress(k + 1, len(jobs))
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as ex:
+            for k, r in enumerate(ex.map(run_attempt, jobs, chunksize=2)):
+                rows.append(r)
+                if progress:
+                    progress(k + 1, len(jobs))
+    return {m: [r for r in rows if r["method"] == m] for m in methods}
+
+
+def summarize(rows: list[dict]) -> dict:
+    """Per kind (pick, put, all): attempts, successes, mean and median time of the
+    successful attempts (s), collisions."""
+    out = {}
+    for kind in ("pick", "put", "all"):
+        sel = [r for r in rows if kind == "all" or r["kind"] == kind]
+        t = [r["time_s"] for r in sel if r["success"]]
+        out[kind] = {
+            "attempts": len(sel),
+            "successes": sum(r["success"] for r in sel),
+            "mean_time_s": float(np.mean(t)) if t else None,
+            "median_time_s": float(np.median(t)) if t else None,
+            "total_time_s": float(sum(r["time_s"] for r in sel)),
+            "collisions": sum(r["collision"] for r in sel),
+        }
+    return out
+
+
+def results_json(proto: Protocol, results: dict[str, list[dict]]) -> dict:
+    """The bench JSON of DESIGN.md, plus the per-kind breakdown."""
+    methods = {}
+    for m, rows in results.items():
+        s = summarize(rows)
+        methods[m] = {**s["all"], "by_kind": {k: s[k] for k in ("pick", "put")}}
+    return {"protocol": proto.name, "methods": methods}
+
+
+def table_markdown(results: dict[str, list[dict]]) -> str:
+    def f(v):
+        return "-" if v is None else f"{v:.1f}"
+
+    lines = [
+        "| method | kind | attempts | successes | mean time s | median time s | collisions |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for m, rows in results.items():
+        s = summarize(rows)
+        for kind in ("pick", "put", "all"):
+            k = s[kind]
+            lines.append(
+                f"| {m} | {kind} | {k['attempts']} | {k['successes']} | {f(k['mean_time_s'])} "
+                f"| {f(k['median_time_s'])} | {k['collisions']} |"
+            )
+    return "\n".join(lines)
+
+
+def write_outputs(out: Path, proto: Protocol, results: dict[str, list[dict]]) -> list[Path]:
+    """``attempts.csv`` (a row per attempt and method), ``results.json``, ``results.md``
+    and, with matplotlib installed and both methods run, ``figure5.png``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = [r for m in results for r in results[m]]
+    paths = [out / "attempts.csv", out / "results.json", out / "results.md"]
+    with open(paths[0], "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0].keys()))
+        w.writeheader()
+        w.writerows(rows)
+    paths[1].write_text(json.dumps(results_json(proto, results), indent=2), encoding="utf-8")
+    paths[2].write_text(table_markdown(results) + "\n", encoding="utf-8")
+    if "vs" in results and "open-loop" in results and proto.mode == "attempts":
+        from detservo.servo.simplots import figure5
+
+        p = out / "figure5.png"
+        if figure5(results["vs"], results["open-loop"], p):
+            paths.append(p)
+    return paths
+
+
+def bench_config(miss=0.0, noise_px=0.0, false_positives=0.0, slip=0.0, render=False) -> SimConfig:
+    from detservo.servo.oracle import OracleConfig
+
+    return replace(
+        SimConfig(),
+        slip=slip,
+        render=render,
+        oracle=OracleConfig(noise_px=noise_px, miss=miss, false_positives=false_positives),
+    )
