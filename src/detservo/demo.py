@@ -1,7 +1,7 @@
 """The main job (``./run demo``): the whole pipeline as far as it exists, end to end.
 
-Today: generate a labelled dataset, import it, validate it, look at it (stats
-and preview), split it, export it. Each step is the ``detservo`` command a user
+Today: render a synthetic RCLL dataset, validate it, look at it (stats, preview,
+augmentation preview), export it to darknet and import it back. Each step is the ``detservo`` command a user
 would type, printed before it runs; everything lands under ``out/demo/``.
 """
 
@@ -29,28 +29,46 @@ def run(out: Path = Path("out/demo")) -> None:
     if out.exists():
         shutil.rmtree(out)
     out.mkdir(parents=True)
-    from detservo.datasets.toy import write_toy_darknet
-
-    obj = write_toy_darknet(out / "darknet-src", n=200, seed=0)
-    print(f"generated a 200-image darknet dataset (AlexeyAB layout) at {obj}")
-    ds = out / "dataset"
-    step("data", "import", obj, "--format", "darknet", "--out", ds)
+    ds = out / "rcll-synth"
+    step("data", "synth", "--out", ds, "--n", 200, "--seed", 0)
     step("data", "validate", ds, "--json", out / "validate.json")
-    step("data", "split", ds, "--val", "0.1", "--test", "0.1", "--seed", "0")
     step("data", "stats", ds, "--plot", out / "stats.png")
-    step("data", "preview", ds, "--split", "train", "--n", "12", "--out", out / "preview.png")
-    step("data", "export", ds, "--format", "yolo", "--out", out / "yolo")
-    step("data", "export", ds, "--format", "coco", "--out", out / "coco")
-    print(f"\ndemo done in {time.perf_counter() - t0:.1f} s. Written:")
-    for path in (
+    step("data", "preview", ds, "--split", "train", "--n", 12, "--out", out / "preview.png")
+    step(
+        "data",
+        "preview",
         ds,
-        out / "validate.json",
-        out / "stats.png",
-        out / "preview.png",
-        out / "yolo",
-        out / "coco",
-    ):
-        print(f"  {path}")
+        "--split",
+        "train",
+        "--n",
+        6,
+        "--augment",
+        "training/augment-synth.yaml",
+        "--out",
+        out / "augment-preview.png",
+    )
+    step("data", "export", ds, "--format", "darknet", "--out", out / "darknet")
+    step(
+        "data",
+        "import",
+        out / "darknet" / "obj.data",
+        "--format",
+        "darknet",
+        "--out",
+        out / "reimported",
+    )
+    print(f"\ndemo done in {time.perf_counter() - t0:.1f} s. Written:")
+    outputs = (
+        "rcll-synth",
+        "validate.json",
+        "stats.png",
+        "preview.png",
+        "augment-preview.png",
+        "darknet",
+        "reimported",
+    )
+    for name in outputs:
+        print(f"  {out / name}")
 
 
 if __name__ == "__main__":

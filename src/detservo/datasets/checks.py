@@ -26,6 +26,9 @@ from detservo.errors import DetservoError
 CLIP_TOLERANCE_PX = 1.0
 """How far (pixels) a box may extend past the image border and still be clipped."""
 
+FLOAT_SLACK_PX = 1e-6
+"""Overshoot this small is float round-off (normalised -> pixels), clipped without a warning."""
+
 T = TypeVar("T")
 R = TypeVar("R")
 
@@ -86,4 +89,4 @@ def check_box(xyxy: Iterable[float], width: int, height: int) -> BoxCheck:
     box = np.array([max(x0, 0.0), max(y0, 0.0), min(x1, width), min(y1, height)])
     if box[2] - box[0] <= 0 or box[3] - box[1] <= 0:
         return BoxCheck(None, "box lies outside the image")
-    return BoxCheck(box, None, over)
+    return BoxCheck(box, None, over if over > FLOAT_SLACK_PX else 0.0)
