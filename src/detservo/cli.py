@@ -432,6 +432,9 @@ def eval_cmd(
     speed: Annotated[
         bool, typer.Option(help="Measure inferences/s (--no-speed: metrics only).")
     ] = True,
+    write_card: Annotated[
+        bool, typer.Option("--write-card", help="Store the figures in each ONNX model's card.")
+    ] = False,
 ):
     """Table 1 for each model side by side: F1, AP per class, mAP at IoU 0.5 / 0.75 (darknet
     style first, then COCO), inferences/s; or score a predictions file from any detector.
@@ -466,6 +469,11 @@ def eval_cmd(
         )
     else:
         result = evaluate_predictions_file(predictions, data, split, out, conventions == "all")
+    if write_card:
+        from detservo.evaluation.run import write_card_figures
+
+        for card in write_card_figures(result, data, split):
+            typer.echo(f"updated {card}", err=True)
     models = result["models"]
     if json_out:
         typer.echo(json.dumps({"models": models}, indent=2))
@@ -533,13 +541,24 @@ def export_cmd(
         typer.echo(json.dumps(cards if int8 else card, indent=2))
     for c in cards:
         p = c["parity"]
-        typer.echo(
-            f"wrote {out.parent / c['onnx']} and {c['name']}.json ({c['graph']}, "
-            f"{c['input']['width']} x {c['input']['height']}); parity on {p['images']} frames, "
-            f"{p['detections_compared']} detections: max box diff {p['max_box_diff_px']:.2g} px, "
-            f"max score diff {p['max_score_diff']:.2g}",
-            err=json_out,
-        )
+        head = f"wrote {out.parent / c['onnx']} and {c['name']}.json ({c['graph']}, {c['input']['width']} x {c['input']['height']})"
+        q = c.get("quantisation")
+        if q is None:
+            typer.echo(
+                f"{head}; parity with torch on {p['images']} frames, {p['detections_compared']} "
+                f"detections: max box diff {p['max_box_diff_px']:.2g} px, max score diff "
+                f"{p['max_score_diff']:.2g}",
+                err=json_out,
+            )
+        else:
+            sp = q["speed"]
+            typer.echo(
+                f"{head}; INT8 calibrated on {q['calibration']['images']} images, float kept for "
+                f"{q['kept_float']}; {sp['int8']['ips']:.1f} vs {sp['fp32']['ips']:.1f} fp32 "
+                f"inferences/s at {sp['threads']} threads (x{sp['speedup']:.2f}); score mAP "
+                "change with detservo eval --model both",
+                err=json_out,
+            )
 
 
 @app.command("predict")

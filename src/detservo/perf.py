@@ -22,6 +22,7 @@ BENCH_MODULES: dict[str, str] = {
     "augment": "detservo.augment.bench",
     "training": "detservo.training.bench",
     "servo": "detservo.servo.bench",
+    "export": "detservo.export.bench",
 }
 
 

@@ -134,6 +134,41 @@ def evaluate_models(
     return _finish(entries, split, names, data, split_name, out, conventions)
 
 
+def card_eval_figures(m: dict[str, Any], data: Path, split_name: str) -> dict[str, Any]:
+    """The summary an ONNX model's card keeps: Table 1's numbers and the speed."""
+    dk, co = m["darknet"], m["coco"]
+    s = m.get("speed") or {}
+    return {
+        "dataset": str(data),
+        "split": split_name,
+        "darknet": {
+            t: {k: dk[t][k] for k in ("ap", "map", "precision", "recall", "f1")}
+            for t in ("0.5", "0.75")
+        },
+        "coco": {t: co[t]["map"] for t in ("0.5", "0.75", "0.5:0.95")},
+        "ips": s.get("ips"),
+        "model_ips": s.get("model_ips"),
+        "threads": s.get("threads"),
+        "cpu": s.get("cpu"),
+    }
+
+
+def write_card_figures(result: dict[str, Any], data: Path, split_name: str) -> list[Path]:
+    """Put each evaluated ONNX model's figures into its card (``eval``); returns the cards."""
+    from detservo.export.card import card_path, read_card, write_card
+
+    written = []
+    for m in result["models"]:
+        if m.get("kind") != "onnx":
+            continue
+        path = card_path(m["path"])
+        card = read_card(path)
+        card["eval"] = card_eval_figures(m, data, split_name)
+        write_card(path, card)
+        written.append(path)
+    return written
+
+
 def evaluate_predictions_file(
     predictions: Path,
     data: Path,
