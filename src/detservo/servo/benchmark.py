@@ -19,6 +19,7 @@ import math
 import os
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from pathlib import Path
 from typing import Literal
 
@@ -107,18 +108,31 @@ def _detector(model):
     return Detector(model, colour="RGB", threads=1)
 
 
+@lru_cache(maxsize=8)
+def _shared(layout: str, model):
+    """Per process: the layout, robot, baseline and detector, loaded once."""
+    from detservo.scene.layout import load_layout
+    from detservo.servo.openloop import load_baseline
+    from detservo.servo.robot import load_robot
+
+    return load_layout(layout), load_robot(), load_baseline(), _detector(model)
+
+
 def run_attempt(job) -> dict:
     """One attempt (top level, so worker processes can run it)."""
     method, a, layout, cfg, model = job
+    lay, robot, baseline, det = _shared(layout, model)
     sim = Simulation(
         a.task,
         a.start,
-        layout=layout,
+        layout=lay,
+        robot=robot,
         cfg=cfg,
         seed=a.seed,
-        detector=_detector(model),
+        detector=det,
         method=method,
         start_index=a.start_index,
+        baseline=baseline,
     )
     return _row(method, a, sim.run())
 

@@ -80,10 +80,10 @@ def outline_points(kind: str, T_world_object: np.ndarray, size, n_ring: int = 72
     return (T[:3, :3] @ local.T).T + T[:3, 3]
 
 
-def project_box(points_world, T_world_camera, K, size) -> np.ndarray | None:
+def project_box(points_world, T_world_camera, K, size, T_camera_world=None) -> np.ndarray | None:
     """Box (xyxy px) of the points seen by a pinhole camera, or None (behind, cut, off)."""
-    T_cw = np.linalg.inv(np.asarray(T_world_camera, dtype=np.float64))
-    P = (T_cw[:3, :3] @ np.asarray(points_world).T).T + T_cw[:3, 3]
+    T_cw = rigid_inverse(T_world_camera) if T_camera_world is None else T_camera_world
+    P = np.asarray(points_world) @ T_cw[:3, :3].T + T_cw[:3, 3]
     if np.any(P[:, 2] <= 0.02):
         return None
     u = K[0, 0] * P[:, 0] / P[:, 2] + K[0, 2]
@@ -93,6 +93,15 @@ def project_box(points_world, T_world_camera, K, size) -> np.ndarray | None:
     if box[0] < 0 or box[1] < 0 or box[2] > W - 1 or box[3] > H - 1:
         return None
     return box
+
+
+def rigid_inverse(T) -> np.ndarray:
+    """``T^-1`` of a rigid 4x4 transform: ``[R^T, -R^T t]``."""
+    T = np.asarray(T, dtype=np.float64)
+    out = np.eye(4)
+    out[:3, :3] = T[:3, :3].T
+    out[:3, 3] = -T[:3, :3].T @ T[:3, 3]
+    return out
 
 
 class OracleDetector:
@@ -131,13 +140,16 @@ class OracleDetector:
         """``(instance, class_id, box)`` of every object the camera sees whole (no noise)."""
         self._refresh()
         eye = np.asarray(T_world_camera)[:3, 3]
+        T_cw = rigid_inverse(T_world_camera)
         out = []
         for inst, cid, pts, facing, centre in self._outlines:
             if inst in self.hidden:
                 continue
             if facing is not None and float(facing @ (eye - centre)) <= 0:
                 continue
-            box = project_box(pts, T_world_camera, self.K, self.size)
+            if float(T_cw[2, :3] @ centre + T_cw[2, 3]) <= 0.0:  # centre behind the camera
+                continue
+            box = project_box(pts, T_world_camera, self.K, self.size, T_cw)
             if box is None or min(box[2] - box[0], box[3] - box[1]) < self.cfg.min_size_px:
                 continue
             out.append((inst, cid, box))

@@ -1,0 +1,185 @@
+"""The simulator, the oracle and the open-loop baseline's sensing, checked against
+independent references: the renderer's label boxes, hand-placed poses, known machine
+poses, binomial statistics."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from detservo.geometry.camera import Camera
+from detservo.geometry.planar import compose
+from detservo.scene import compute_labels, render
+from detservo.servo.kinematics import T_odom_camera
+from detservo.servo.openloop import fit_face, footprint_segments, load_baseline, ray_cast
+from detservo.servo.oracle import OracleConfig, OracleDetector
+from detservo.servo.sim import SimConfig, Simulation
+
+BS = (-1.5, 1.475, 0.0)
+
+
+def _search_view(sim, back=0.5):
+    """Camera pose looking at the task's face from ``back`` m before its support point."""
+    p = sim.true_support()
+    pose = compose((p[0], p[1], 0.0), (-back - 0.183 + 0.07, 0.0, 0.0))  # facing +x (output face)
+    return T_odom_camera(pose, (0.0, 0.0, 0.03), sim.robot)
+
+
+def test_analytic_oracle_matches_rendered_labels():
+    # the output face of C-BS faces -x: the robot looks along +x at it
+    sim = Simulation("pick:C-BS:output", (-3.0, 1.475, 0.0), seed=3)
+    T = _search_view(sim)
+    cam = sim.robot.camera
+    res = render(
+        sim.world, Camera(cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, T_world_camera=T)
+    )
+    rendered = {lab.instance: lab.box for lab in compute_labels(res, sim.world)}
+    analytic = {inst: box for inst, _, box in sim.oracle.true_boxes(T)}
+    assert sim.wp.instance in analytic and sim.wp.instance in rendered
+    common = set(rendered) & set(analytic)
+    assert common, (rendered, analytic)
+    for inst in common:
+        # the renderer covers a pixel within half a pixel of the surface; box = pixel centres
+        np.testing.assert_allclose(analytic[inst], rendered[inst], atol=1.5)
+
+
+def test_oracle_noise_and_misses_follow_their_config():
+    sim = Simulation("pick:C-BS:output", (-3.0, 1.475, 0.0), seed=3)
+    T = _search_view(sim)
+    truth = {cid: box for _, cid, box in sim.oracle.true_boxes(T)}
+    cam = sim.robot.camera
+    orc = OracleDetector(
+        sim.world, cam.K, (cam.width, cam.height), OracleConfig(noise_px=2.0, miss=0.3), seed=11
+    )
+    n, got, resid = 3000, 0, []
+    for _ in range(n):
+        for box, cid, _ in orc.analytic(T):
+            if cid == 0:
+                got += 1
+                resid.append(box - truth[0])
+    p_miss = 1 - got / n
+    assert abs(p_miss - 0.3) < 4 * math.sqrt(0.3 * 0.7 / n)
+    r = np.concatenate(resid)
+    assert abs(r.mean()) < 4 * 2.0 / math.sqrt(len(r))
+    assert abs(r.std() - 2.0) < 0.1
+    # false positives: Poisson mean per frame
+    fp = OracleDetector(
+        sim.world, cam.K, (cam.width, cam.height), OracleConfig(false_positives=0.5), seed=1
+    )
+    extra = [len(fp.analytic(np.eye(4))) for _ in range(2000)]  # identity pose sees nothing
+    assert abs(np.mean(extra) - 0.5) < 4 * math.sqrt(0.5 / 2000)
+
+
+def test_clean_pick_and_put_succeed_and_seed_repeats():
+    for task in ("pick:C-BS:output", "put:C-RS1:slide"):
+        a = Simulation(task, (-2.5, 1.5, 0.0), seed=5).run()
+        assert a.success, a.outcome
+        assert a.grasp_error_m < 0.005
+        assert a.transitions[-1]["to"] == "Done"
+        b = Simulation(task, (-2.5, 1.5, 0.0), seed=5).run()
+        assert (a.time_s, a.transitions, a.grasp_error_m) == (
+            b.time_s,
+            b.transitions,
+            b.grasp_error_m,
+        )
+    c = Simulation("pick:C-BS:output", (-2.5, 1.5, 0.0), seed=6).run()
+    assert c.grasp_error_m != a.grasp_error_m or c.time_s != a.time_s
+
+
+def _place_ee_over(sim, xy, yaw=0.0):
+    """Put the base so that the end effector (axes at 0) is over world point ``xy``."""
+    ox = sim.robot.gripper.origin_in_base[0]
+    sim.base.set_pose((xy[0] - ox * math.cos(yaw), xy[1] - ox * math.sin(yaw), yaw))
+    sim.grip.set_target((0.0, 0.0, 0.0), 0.0)
+    sim.grip.advance(30.0)
+
+
+def test_pick_rule_tolerance():
+    sim = Simulation("pick:C-BS:output", (-3.0, 1.475, 0.0), seed=2)
+    wp = sim.wp.T_world_object[:3, 3]
+    _place_ee_over(sim, wp[:2] + np.array([0.0, 0.008]))
+    ok, d, _ = sim.check_pick()
+    assert ok and d == pytest.approx(0.008, abs=1e-4)
+    _place_ee_over(sim, wp[:2] + np.array([0.0, 0.012]))
+    ok, d, why = sim.check_pick()
+    assert not ok and "missed" in why
+
+
+def test_put_rule_bounds():
+    sim = Simulation("put:C-CS1:input", (-2.0, 2.5, 0.0), seed=2)
+    M = sim.M
+    on_belt = compose(M, (0.15, 0.0, 0.0))
+    off_end = compose(M, (0.175, 0.0, 0.0))  # the workpiece would hang over the belt end
+    sideways = compose(M, (0.15, 0.02, 0.0))
+    for p, want in ((on_belt, True), (off_end, False), (sideways, False)):
+        _place_ee_over(sim, p[:2], yaw=M[2] + math.pi)
+        sim.grip.set_target((0.0, 0.0, 0.03), 30.0)  # release 3.0 cm over the belt's end
+        sim.grip.advance(60.0)
+        ok, _, why = sim.check_put()
+        assert ok == want, (p, why)
+
+
+def test_base_collision_detected():
+    sim = Simulation("pick:C-BS:output", (-3.0, 1.475, 0.0), seed=2)
+    sim.base.set_pose((BS[0] - 0.175 - 0.225 - 0.01, BS[1], 0.0))
+    clear, hit = sim.base_collision()
+    assert hit is None and clear == pytest.approx(0.01, abs=1e-9)
+    sim.base.set_pose((BS[0] - 0.175 - 0.2, BS[1], 0.0))
+    clear, hit = sim.base_collision()
+    assert hit is not None and "C-BS" in hit and clear < 0
+
+
+def test_ray_cast_hand_case():
+    seg = np.array([[[1.0, -1.0], [1.0, 1.0]], [[2.0, -1.0], [2.0, 1.0]]])
+    r = ray_cast((0.0, 0.0), np.array([0.0, math.pi / 4, math.pi]), seg, 10.0)
+    assert r[0] == pytest.approx(1.0)
+    assert r[1] == pytest.approx(math.sqrt(2))
+    assert math.isinf(r[2])
+
+
+def test_lidar_line_fit_recovers_the_machine_face():
+    cfg = load_baseline()
+    M = (-2.518, 3.518, -2.356)
+    rng = np.random.default_rng(0)
+    base = compose(M, (0.175 + 0.5, 0.1, math.pi))  # facing the input face
+    rel = np.arange(-1.0, 1.0, cfg.lidar.angle_step)
+    r = ray_cast(base[:2], base[2] + rel, footprint_segments(M), 5.0)
+    r = r + rng.normal(0.0, cfg.lidar.range_sigma, len(r))
+    ok = np.isfinite(r)
+    pts = np.c_[r[ok] * np.cos(rel[ok]), r[ok] * np.sin(rel[ok])]  # base frame
+    near = np.abs(pts[:, 0] - 0.5) < 0.1
+    centre, n, rms = fit_face(pts[near], (0.0, 0.0))
+    true_centre = np.array([0.5, 0.1])  # the face centre seen from the base (hand-computed)
+    assert np.linalg.norm(centre - true_centre) < 0.01
+    assert (
+        abs(math.atan2(n[1], n[0]) - math.pi) < 0.02 or abs(math.atan2(n[1], n[0]) + math.pi) < 0.02
+    )
+    assert rms == pytest.approx(cfg.lidar.range_sigma, rel=0.3)
+
+
+def test_open_loop_attempt_and_its_standstills():
+    res = Simulation("pick:C-BS:output", (-2.5, 1.5, 0.0), seed=4, method="open-loop").run()
+    assert res.success, res.outcome
+    cfg = load_baseline()
+    tr = {t["to"]: t["t"] for t in res.transitions}
+    assert tr["MoveToApproach"] - tr["LidarScan"] >= cfg.lidar.standstill_s - 1e-9
+    assert tr["MoveBaseAndGripper"] - tr["DepthScan"] >= cfg.depth.standstill_s - 1e-9
+    # the base stands still while it measures
+    still = [c for c in res.trace if c.state in ("LidarScan", "DepthScan")]
+    assert still and all(np.all(c.base_velocity == 0) for c in still)
+
+
+def test_rendered_run_with_video_sink():
+    frames = []
+    sim = Simulation(
+        "pick:C-BS:output",
+        (-2.5, 1.5, 0.0),
+        seed=1,
+        cfg=SimConfig(t_max=3.0),
+        frame_sink=lambda rgb, d, o: frames.append(rgb.shape),
+    )
+    res = sim.run()
+    assert frames and frames[0] == (480, 640, 3)
+    assert len(frames) == len(res.trace)
