@@ -72,4 +72,72 @@ def run(quick: bool = False) -> list[PerfRow]:
             f"{cycles} cycles per run: track + targets + control + sequencing; median of {repeats}",
         )
     )
+    rows += closed_loop_rows(quick)
+    return rows
+
+
+def _closed_loop_rate(detector, render: bool, cycles: int, repeats: int) -> float:
+    """Frames/s of the simulator's cycle: (render +) detect + VisualServo.step + robot
+    motion, over the first ``cycles`` cycles of pick:C-BS:output from start 6 (the set-up
+    of the world is not timed)."""
+    from detservo.servo.sim import SimConfig, Simulation
+
+    dt = 0.066
+    cfg = SimConfig(t_max=(cycles - 1) * dt + 1e-6, render=render)
+
+    import statistics
+    import time
+
+    times = []
+    for k in range(repeats + 1):  # the first run warms up (render caches, ONNX session)
+        sim = Simulation("pick:C-BS:output", (-2.5, 1.5, 0.0), cfg=cfg, seed=0, detector=detector)
+        t0 = time.perf_counter()
+        n = len(sim.run().trace)
+        if k:
+            times.append((time.perf_counter() - t0) / n)
+    return 1.0 / statistics.median(times)
+
+
+def closed_loop_rows(quick: bool = False) -> list[PerfRow]:
+    """The closed-loop rate with the oracle (analytic and on rendered frames) and, when
+    ``DETSERVO_PERF_MODEL`` names an exported model (.onnx with its card), with it."""
+    import os
+
+    cycles = 60 if quick else 200
+    repeats = 2 if quick else 3
+    note = f"{cycles} cycles of pick:C-BS:output (Search..Grasp), 640x480; median of {repeats}"
+    rows = [
+        PerfRow(
+            "servo",
+            "closed loop, oracle (analytic boxes, no render)",
+            _closed_loop_rate("oracle", False, cycles, repeats),
+            "frames/s",
+            1,
+            "detect + control + robot; " + note,
+        ),
+        PerfRow(
+            "servo",
+            "closed loop, oracle on rendered frames",
+            _closed_loop_rate("oracle", True, cycles, repeats),
+            "frames/s",
+            1,
+            "render + labels + control + robot; " + note,
+        ),
+    ]
+    model = os.environ.get("DETSERVO_PERF_MODEL")
+    if model:
+        from detservo.servo.detector import Detector
+
+        for threads in (1, 2):
+            det = Detector(model, colour="RGB", threads=threads)
+            rows.append(
+                PerfRow(
+                    "servo",
+                    f"closed loop, exported model {os.path.basename(model)}",
+                    _closed_loop_rate(det, True, cycles, repeats),
+                    "frames/s",
+                    threads,
+                    f"render + ONNX detect ({threads} onnxruntime threads) + control; " + note,
+                )
+            )
     return rows
