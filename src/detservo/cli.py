@@ -498,6 +498,10 @@ def eval_cmd(
                 )
             for line in m.get("convention_notes", []):
                 typer.echo(f"  - {line}")
+        from detservo.evaluation.report import int8_comparisons
+
+        for line in int8_comparisons(models):
+            typer.echo(line)
         if out:
             typer.echo(f"wrote {out}/report.md, metrics.json, predictions, PR curves, confusion")
 
@@ -730,7 +734,7 @@ def bench_cmd(
         for m, rows in results.items():
             typer.echo(
                 f"{m}: total time {sum(r['time_s'] for r in rows):.1f} s, "
-                f"{sum(r['success'] for r in rows)}/{len(rows)} transfers' steps succeeded"
+                f"{sum(r['success'] for r in rows)}/{len(rows)} tasks succeeded"
             )
     for p in paths:
         typer.echo(f"wrote {p}")
