@@ -101,6 +101,28 @@ def convention_notes(
     return lines
 
 
+def int8_comparisons(models: list[dict[str, Any]]) -> list[str]:
+    """For each NAME-int8 evaluated beside NAME: the mAP change and the speed-up."""
+    by_name = {m["name"]: m for m in models}
+    lines = []
+    for m in models:
+        base = by_name.get(m["name"].removesuffix("-int8")) if m["name"].endswith("-int8") else None
+        if base is None:
+            continue
+        d50 = m["darknet"]["0.5"]["map"] - base["darknet"]["0.5"]["map"]
+        c = m["coco"]["0.5:0.95"]["map"] - base["coco"]["0.5:0.95"]["map"]
+        line = (
+            f"{m['name']} vs {base['name']}: darknet mAP@0.5 {d50:+.4f}, COCO mAP@0.5:0.95 {c:+.4f}"
+        )
+        if m.get("ips") and base.get("ips"):
+            line += (
+                f"; speed-up x{m['ips'] / base['ips']:.2f} with pre/post, "
+                f"x{m['model_ips'] / base['model_ips']:.2f} model alone"
+            )
+        lines.append(line)
+    return lines
+
+
 def markdown_report(
     title: str,
     models: list[dict[str, Any]],
@@ -130,6 +152,9 @@ def markdown_report(
                 f"{s['cpu']}, median of {s['repeats']} runs after {s['warmup']} warm-up, frame "
                 f"{s['frame'][0]} x {s['frame'][1]}, load average {s['load_average_1min']:.2f}."
             )
+    comparisons = int8_comparisons(models)
+    if comparisons:
+        lines += ["", "## INT8 against fp32", ""] + [f"- {x}" for x in comparisons]
     for name, n in notes.items():
         lines += ["", f"## Why the conventions differ ({name})", ""] + [f"- {x}" for x in n]
     if files:

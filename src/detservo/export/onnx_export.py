@@ -22,6 +22,17 @@ from detservo.errors import DetservoError
 from detservo.export.card import CARD_FORMAT, card_path, onnx_metadata, sha256_file, write_card
 
 OPSET = 17
+GRAPH_CHOICE = {
+    "ssd-raw": (
+        "network + anchor decoding in ONNX, score filter / top-k / per-class NMS in numpy: "
+        "measured against torchvision's full graph with NMS inside (detservo perf --group "
+        "export), no slower, and the score threshold stays a runtime choice"
+    ),
+    "torchvision-full": (
+        "torchvision's whole graph with NMS inside: R-CNN's RPN and RoI stages cannot run "
+        "outside it in numpy at a reasonable cost"
+    ),
+}
 ROBOT_SCORE_THRESHOLD = 0.25
 PARITY_FLOOR = 0.01
 
@@ -117,6 +128,7 @@ def build_card(ck, checkpoint, graph_kind, model, width, height, onnx_name) -> d
         },
         "eval": None,
         "speed": None,
+        "graph_choice": GRAPH_CHOICE[graph_kind],
         "parity": None,
         "provenance": {
             "checkpoint": str(checkpoint),
