@@ -59,7 +59,7 @@ from detservo.scene.world import (
     add_workpiece,
     workpiece_spots,
 )
-from detservo.servo.api import VisualServo
+from detservo.servo.api import RCLL_CLASSES, VisualServo
 from detservo.servo.collision import base_clearance
 from detservo.servo.controllers import GripperAxes
 from detservo.servo.drive import DriveNoise, OmniBase
@@ -236,7 +236,9 @@ class Simulation:
         self.grip = GripperAxes(self.robot.gripper, t=0.0)
         self._rng_sensors = np.random.default_rng(ss[4])
         if method == "vs":
-            self.controller = VisualServo(self.robot)
+            # an exported model's card names its classes and sizes; the oracle's are the scene's
+            classes = getattr(self.model, "classes", None) or RCLL_CLASSES
+            self.controller = VisualServo(self.robot, classes=classes)
         elif method == "open-loop":
             from detservo.servo.openloop import OpenLoopGrasp, load_baseline
 
