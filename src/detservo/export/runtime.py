@@ -112,6 +112,7 @@ def session_options(threads: int | None):
     so.inter_op_num_threads = 1
     so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    so.log_severity_level = 3  # errors only (QDQ models log every folded initializer)
     return so
 
 
