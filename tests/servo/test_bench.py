@@ -3,7 +3,8 @@ protocol files, determinism across worker counts, and the CLI's outputs.
 
 The reliability test runs the full paper-100 protocol for both methods through the
 simulator (analytic oracle, no rendering) with 30 % missed detections, 3 px box noise and
-10 % base slip, in 2 worker processes (about 40-60 s on 2 cores)."""
+10 % base slip, in 2 worker processes: about 70 s of CPU time, so about 40 s on 2 free
+cores (more on a loaded machine)."""
 
 from __future__ import annotations
 
