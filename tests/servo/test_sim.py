@@ -183,3 +183,46 @@ def test_rendered_run_with_video_sink():
     res = sim.run()
     assert frames and frames[0] == (480, 640, 3)
     assert len(frames) == len(res.trace)
+
+
+def test_exported_model_drives_the_simulator(exported, tmp_path):
+    """The model path: rendered frames through the robot-side ONNX Detector into the servo
+    (the toy model's classes stand in for the RCLL ones; quality is irrelevant here), and
+    the video sink draws its Detection objects."""
+    import dataclasses
+
+    from detservo.servo.detector import Detector
+    from detservo.servo.robot import load_robot
+    from detservo.servo.simplots import VideoSink
+
+    path, _card = exported
+    det = Detector(path, colour="RGB", threads=1)
+    names = [c.name for c in det.classes]
+    robot = load_robot()
+    robot = dataclasses.replace(
+        robot,
+        tracking=dataclasses.replace(
+            robot.tracking, workpiece_class=names[0], conveyor_class=names[1], slide_class=names[2]
+        ),
+    )
+    calls = []
+
+    def counting(rgb):
+        calls.append(rgb.shape)
+        return det(rgb)
+
+    counting.classes = det.classes  # the simulator reads the classes off the detector
+    sink = VideoSink(tmp_path / "v.mp4", fps=15)
+    sim = Simulation(
+        "pick:C-BS:output",
+        (-2.5, 1.5, 0.0),
+        robot=robot,
+        seed=0,
+        cfg=SimConfig(t_max=1.0),
+        detector=counting,
+        frame_sink=sink,
+    )
+    res = sim.run()
+    assert calls and calls[0] == (480, 640, 3) and len(calls) == len(res.trace)
+    assert all(np.all(np.abs(c.base_velocity) <= 0.35 + 1e-9) for c in res.trace)
+    assert sink.close() is not None and (tmp_path / "v.mp4").stat().st_size > 0
