@@ -33,7 +33,10 @@ def table_rows(models: list[dict[str, Any]], names: list[str]) -> list[tuple[str
             (
                 f"darknet best F1 @{t} (score >= s)",
                 [
-                    f"{m['darknet'][t]['best_f1']['f1']:.3f} at s = {m['darknet'][t]['best_f1']['score']:.3f}"
+                    "-"
+                    if m["darknet"][t]["best_f1"]["score"]
+                    != m["darknet"][t]["best_f1"]["score"]  # NaN
+                    else f"{m['darknet'][t]['best_f1']['f1']:.3f} at s = {m['darknet'][t]['best_f1']['score']:.3f}"
                     for m in models
                 ],
             )
