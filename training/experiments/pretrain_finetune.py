@@ -96,7 +96,11 @@ def main() -> None:
         synthesize(base_data, args.base_images, seed=101)
     if not shift_data.exists():
         synthesize(shift_data, args.shift_images, seed=202, config=HERE / "shifted-domain.yaml")
-    recipe = load_recipe(RECIPE).replace(weights="none", epochs=args.base_epochs, batch_size=16)
+    recipe = from_dict(
+        TrainRecipe,
+        {**to_dict(load_recipe(RECIPE)), "weights": "none", "epochs": args.base_epochs, "batch_size": 16,
+         "schedule": {"kind": "cosine", "warmup_iters": 50}, "val_every": 2},
+    )
     base_ckpt = out / "base" / "weights" / "best.pt"
     if not base_ckpt.exists():
         train(base_data, recipe, out / "base")
