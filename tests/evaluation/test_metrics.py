@@ -178,3 +178,33 @@ def test_eval_cli_scores_perfect_predictions(canonical, cli, tmp_path):
     assert r.code == 1 and r.error_lines == [
         f"error: {path}: [0]: image_id 424242 is not an image of split 'val'"
     ]
+
+
+def test_ties_in_score_keep_file_order():
+    split = make_split([[(0, (0, 0, 10, 10))]], n_classes=1)
+    fp_first = [det(1, 0, (50, 50, 60, 60), 0.9), det(1, 0, (0, 0, 10, 10), 0.9)]
+    tp_first = [fp_first[1], fp_first[0]]
+    # FP then TP: precision 0 then 1/2 at recall 1 -> AP 0.5; TP first: AP 1
+    assert evaluate(split, fp_first, ["c0"])["darknet"]["0.5"]["ap"]["c0"] == pytest.approx(0.5)
+    assert evaluate(split, tp_first, ["c0"])["darknet"]["0.5"]["ap"]["c0"] == pytest.approx(1.0)
+
+
+def test_one_detection_overlapping_two_ground_truths():
+    # GT a: x 0..10, GT b: x 4..14 (same rows). d1 = b overlaps a (IoU 6/14) and b (IoU 1): takes b.
+    # d2 = a shifted right by 3: IoU 7/13 = 0.54 with a, 9/11 = 0.82 with b (taken).
+    split = make_split([[(0, (0, 0, 10, 10)), (0, (4, 0, 14, 10))]], n_classes=1)
+    preds = [det(1, 0, (4, 0, 14, 10), 0.9), det(1, 0, (3, 0, 13, 10), 0.8)]
+    res = evaluate(split, preds, ["c0"])
+    assert res["darknet"]["0.5"]["ap"]["c0"] == pytest.approx(0.5)  # d2 is FP: no fall-back to a
+    assert res["coco"]["0.5"]["ap"]["c0"] == pytest.approx(1.0)  # COCO falls back: d2 matches a
+
+
+def test_image_without_detections_limits_recall():
+    split = make_split([[(0, (0, 0, 10, 10))], [(0, (0, 0, 10, 10))]], n_classes=1)
+    res = evaluate(split, [det(1, 0, (0, 0, 10, 10), 0.9)], ["c0"])
+    dk = res["darknet"]["0.5"]
+    assert dk["ap"]["c0"] == pytest.approx(0.5)
+    assert dk["recall"] == pytest.approx(0.5) and dk["precision"] == pytest.approx(1.0)
+    assert res["coco"]["0.5"]["ap"]["c0"] == pytest.approx(
+        51 / 101
+    )  # 101-point sampling up to r = 0.5
