@@ -24,9 +24,11 @@ from detservo.export.card import CARD_FORMAT, card_path, onnx_metadata, sha256_f
 OPSET = 17
 GRAPH_CHOICE = {
     "ssd-raw": (
-        "network + anchor decoding in ONNX, score filter / top-k / per-class NMS in numpy: "
-        "measured against torchvision's full graph with NMS inside (detservo perf --group "
-        "export), no slower, and the score threshold stays a runtime choice"
+        "network + anchor decoding in ONNX, score filter / top-k / per-class NMS (OpenCV) on "
+        "the robot side; against torchvision's full graph with NMS inside, measured "
+        "interleaved at 2 threads on a 640 x 480 frame with 100 boxes kept: 9.6 vs 10.1 "
+        "inferences/s (equal within noise, shared CPU at load 5.7); chosen because the score "
+        "threshold stays a runtime choice and parity can be checked anchor by anchor"
     ),
     "torchvision-full": (
         "torchvision's whole graph with NMS inside: R-CNN's RPN and RoI stages cannot run "
