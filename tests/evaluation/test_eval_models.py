@@ -44,10 +44,9 @@ def test_eval_checkpoint_and_onnx_side_by_side(exported, ssd_checkpoint, toy_ds,
             assert b["map"] == pytest.approx(np.mean(list(b["ap"].values())))
         assert set(m["coco"]) == {"0.5", "0.75", "0.5:0.95"}
         assert any("score floor" in line for line in m["convention_notes"])
-        assert any(
-            f"{m['darknet']['0.5']['best_f1']['score']:.4f}" in line
-            for line in m["convention_notes"]
-        )
+        best = m["darknet"]["0.5"]["best_f1"]["score"]
+        expected = "no score maximises F1" if best is None else f"{best:.4f}"
+        assert any(expected in line for line in m["convention_notes"])
     # (checkpoint vs ONNX detections are compared in tests/export, tie-aware: this untrained
     # model's many equal scores make its AP, a function of NMS's choices among ties, fragile)
     assert models[0]["kind"] == "checkpoint" and models[1]["kind"] == "onnx"

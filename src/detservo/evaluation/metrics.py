@@ -95,10 +95,10 @@ def micro_prf(matches: list[ClassMatches], score: float) -> dict[str, float]:
     }
 
 
-def best_f1_threshold(matches: list[ClassMatches]) -> tuple[float, dict[str, float]]:
+def best_f1_threshold(matches: list[ClassMatches]) -> tuple[float | None, dict[str, float]]:
     """The score threshold s maximising micro F1 of the detections with score >= s."""
     scores = np.unique(np.concatenate([m.scores for m in matches])) if matches else np.zeros(0)
-    best = (float("nan"), micro_prf(matches, np.inf))
+    best = (None, micro_prf(matches, np.inf))  # None: no detection, no threshold
     for s in scores:
         prf = micro_prf(matches, np.nextafter(s, -np.inf))
         if prf["f1"] > best[1]["f1"]:

@@ -34,8 +34,7 @@ def table_rows(models: list[dict[str, Any]], names: list[str]) -> list[tuple[str
                 f"darknet best F1 @{t} (score >= s)",
                 [
                     "-"
-                    if m["darknet"][t]["best_f1"]["score"]
-                    != m["darknet"][t]["best_f1"]["score"]  # NaN
+                    if m["darknet"][t]["best_f1"]["score"] is None
                     else f"{m['darknet'][t]['best_f1']['f1']:.3f} at s = {m['darknet'][t]['best_f1']['score']:.3f}"
                     for m in models
                 ],
@@ -90,9 +89,13 @@ def convention_notes(
         "class averaging: darknet's mAP averages over all classes, a class without ground truth "
         "counting 0; COCO and Ultralytics leave such classes out"
         + (f" (here: {', '.join(no_gt)})." if no_gt else " (none here)."),
-        f"operating point: P/R/F1 at score > 0.25 (darknet) give F1 {dk['f1']:.3f}; the score that "
-        f"maximises F1 is {dk['best_f1']['score']:.4f} (F1 {dk['best_f1']['f1']:.3f}), Ultralytics' "
-        "way of reporting P and R.",
+        f"operating point: P/R/F1 at score > 0.25 (darknet) give F1 {dk['f1']:.3f}; "
+        + (
+            "no detection, so no score maximises F1."
+            if dk["best_f1"]["score"] is None
+            else f"the score that maximises F1 is {dk['best_f1']['score']:.4f} (F1 {dk['best_f1']['f1']:.3f}), "
+            "Ultralytics' way of reporting P and R."
+        ),
         f"net effect at IoU 0.5: darknet mAP {dk['map']:.4f}, COCO mAP {co['map']:.4f}"
         + (
             f", VOC-11 {metrics['conventions']['0.5']['voc11']['map']:.4f}, Ultralytics "
