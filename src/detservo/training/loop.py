@@ -28,6 +28,7 @@ from detservo.datasets.canonical import Dataset, load
 from detservo.errors import DetservoError
 from detservo.evaluation.metrics import evaluate
 from detservo.training import distributed
+from detservo.training.batchnorm import recalibrate_batchnorm
 from detservo.training.checkpoint import (
     annotations_hash,
     load_checkpoint,
@@ -257,6 +258,8 @@ class Trainer:
             row = self.train_epoch(steps, steps * recipe.epochs)
             self.epoch += 1
             validate = self.epoch % recipe.val_every == 0 or self.epoch == recipe.epochs
+            if validate:
+                self.recalibrate()
             predictions = self.validate(row) if validate else []
             improved = False
             if validate:
@@ -352,6 +355,22 @@ class Trainer:
             loss.backward()
             self.optimizer.step()
         return value
+
+    def recalibrate(self) -> None:
+        """Precise BatchNorm statistics from ``recipe.bn_batches`` training batches (every rank,
+        then rank 0's are broadcast), so that eval mode matches what the weights learnt."""
+        recipe = self.recipe
+        loader = torch.utils.data.DataLoader(
+            self.loader.dataset,
+            batch_size=recipe.batch_size,
+            shuffle=True,
+            num_workers=recipe.workers,
+            collate_fn=collate,
+            generator=torch.Generator().manual_seed(recipe.seed * 1000 + self.epoch),
+            worker_init_fn=_worker_init if recipe.workers > 0 else None,
+        )
+        recalibrate_batchnorm(self.model, loader, self.frozen, self.ctx.device, recipe.bn_batches)
+        distributed.sync_buffers(self.ctx, self.model)
 
     def validate(self, row: dict) -> list[dict]:
         """Rank 0: predict the val split, add darknet and COCO mAP to ``row``; returns the predictions."""

@@ -59,6 +59,9 @@ class TrainRecipe:
     augment: str | None = None  # an augmentation recipe (training/augment-*.yaml) or none
     patience: int = 10  # validations without a better val mAP@0.5 before stopping
     val_every: int = 1  # validate every N epochs (and after the last)
+    bn_batches: int = (
+        16  # training batches that re-estimate BatchNorm statistics before validating (0: off)
+    )
     precision: Literal["fp32", "bf16", "auto"] = (
         "auto"  # auto: bf16 autocast on CPU with AMX, AMP on CUDA
     )
