@@ -10,9 +10,7 @@ target is at least 5x the training step's images/s.
 
 from __future__ import annotations
 
-import statistics
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import cv2
@@ -39,18 +37,6 @@ def _images(n: int, seed: int = 0) -> list[tuple[np.ndarray, np.ndarray, np.ndar
     return out
 
 
-def median_cpu_time(fn: Callable[[], object], repeats: int = 5, warmup: int = 1) -> float:
-    """Median process CPU time (s) of ``fn()`` over ``repeats`` runs after ``warmup`` runs."""
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.process_time()
-        fn()
-        times.append(time.process_time() - t0)
-    return statistics.median(times)
-
-
 def run(quick: bool = False) -> list[PerfRow]:
     n = 16 if quick else 64
     repeats = 1 if quick else 5
@@ -67,7 +53,7 @@ def run(quick: bool = False) -> list[PerfRow]:
                 for image, boxes, labels in images:
                     augment_sample(pipeline, image, boxes, labels)
 
-            rate = n / median_cpu_time(once, repeats=repeats, warmup=1)
+            rate = n / median_time(once, repeats=repeats, warmup=1, clock=time.process_time)
             wall_rate = n / median_time(once, repeats=repeats, warmup=0)
             lo, hi = TRAINING_IMAGES_PER_S
             detail = (

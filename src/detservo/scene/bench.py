@@ -50,18 +50,6 @@ def run(quick: bool = False) -> list[PerfRow]:
     return rows
 
 
-def _cpu_time(fn, repeats: int, warmup: int = 1) -> float:
-    """Median process CPU time of ``fn()`` in seconds (not inflated by other processes)."""
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.process_time()
-        fn()
-        times.append(time.process_time() - t0)
-    return statistics.median(times)
-
-
 def _run(quick: bool) -> list[PerfRow]:
     k = 4 if quick else 16
     repeats = 3 if quick else 7
@@ -70,7 +58,7 @@ def _run(quick: bool) -> list[PerfRow]:
     for s in scenes:
         frame = lambda s=s: render(s.world, s.camera, s.settings)  # noqa: E731
         render_t.append(median_time(frame, repeats, 1))
-        cpu_t.append(_cpu_time(frame, repeats, 0))
+        cpu_t.append(median_time(frame, repeats, 0, clock=time.process_time))
         r = render(s.world, s.camera, s.settings)
         label_t.append(median_time(lambda s=s, r=r: compute_labels(r, s.world, 0.25), repeats, 1))
         rng = np.random.default_rng(0)
