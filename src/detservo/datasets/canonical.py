@@ -26,7 +26,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import uuid
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
@@ -149,19 +148,9 @@ class Dataset:
 
     def write_splits(self, splits: Mapping[str, Mapping[str, Any]]) -> None:
         """Replace the annotation files by ``splits`` (COCO dicts), atomically."""
-        ann_dir = self.root / "annotations"
-        tmp = self.root / f".annotations.tmp-{uuid.uuid4().hex[:8]}"
-        tmp.mkdir()
-        try:
+        with atomic_dir(self.root / "annotations", overwrite=True) as tmp:
             for name, coco in splits.items():
                 _write_json(tmp / f"{name}.json", coco)
-            old = self.root / f".annotations.old-{uuid.uuid4().hex[:8]}"
-            ann_dir.rename(old)
-            tmp.rename(ann_dir)
-            shutil.rmtree(old)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
         self.splits = {n: Split(n, self.root, c) for n, c in splits.items()}
 
 

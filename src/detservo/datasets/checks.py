@@ -65,6 +65,15 @@ def parallel_map(
         yield from pool.map(fn, items)
 
 
+def is_four_numbers(value: object) -> bool:
+    """True for a list of exactly 4 ints/floats (a bbox field as JSON gives it)."""
+    return (
+        isinstance(value, list)
+        and len(value) == 4
+        and all(isinstance(v, (int, float)) for v in value)
+    )
+
+
 @dataclass(frozen=True)
 class BoxCheck:
     box: np.ndarray | None  # the (possibly clipped) xyxy box, None when unusable

@@ -104,12 +104,10 @@ def check_source(
                 else:
                     first_by_digest[check.digest] = item
                 for box in item.boxes:
-                    to_xyxy = (
-                        cxcywhn_to_xyxy(box.values, info.width, info.height)
-                        if box.normalised
-                        else None
-                    )
-                    xyxy = to_xyxy[0] if to_xyxy is not None else xywh_to_xyxy(box.values)[0]
+                    if box.normalised:
+                        xyxy = cxcywhn_to_xyxy(box.values, info.width, info.height)[0]
+                    else:
+                        xyxy = xywh_to_xyxy(box.values)[0]
                     result = check_box(xyxy, info.width, info.height)
                     if result.problem:
                         item.fail("bad-box", box.where, result.problem)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from detservo.datasets.boxes import xywh_to_xyxy
 from detservo.datasets.canonical import Dataset, categories, load, safe_relpath
-from detservo.datasets.checks import check_box, check_image, parallel_map
+from detservo.datasets.checks import check_box, check_image, is_four_numbers, parallel_map
 from detservo.datasets.imageio import MAX_PIXELS
 from detservo.datasets.report import Report
 from detservo.progress import track
@@ -104,11 +104,7 @@ def validate_dataset(
                     f"category_id {cid!r} is not a class (0..{n_classes - 1})",
                 )
             bbox = ann.get("bbox")
-            if not (
-                isinstance(bbox, list)
-                and len(bbox) == 4
-                and all(isinstance(v, (int, float)) for v in bbox)
-            ):
+            if not is_four_numbers(bbox):
                 report.error("bad-box", where, f"bbox must be 4 numbers, got {bbox!r}")
                 continue
             result = check_box(xywh_to_xyxy(bbox)[0], rec.get("width", 0), rec.get("height", 0))

@@ -12,6 +12,7 @@ import math
 from pathlib import Path
 
 from detservo.datasets.canonical import Split
+from detservo.datasets.checks import is_four_numbers
 from detservo.errors import DetservoError
 
 
@@ -42,11 +43,7 @@ def load_predictions(path: str | Path, split: Split, n_classes: int) -> list[dic
                 f"category_id {p['category_id']!r} is not a class (0..{n_classes - 1})", where=where
             )
         bbox, score = p["bbox"], p["score"]
-        if not (
-            isinstance(bbox, list)
-            and len(bbox) == 4
-            and all(isinstance(v, (int, float)) and math.isfinite(v) for v in bbox)
-        ):
+        if not (is_four_numbers(bbox) and all(math.isfinite(v) for v in bbox)):
             raise DetservoError(
                 f"bbox must be 4 finite numbers [x, y, w, h], got {bbox!r}", where=where
             )

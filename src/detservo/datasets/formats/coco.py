@@ -15,6 +15,7 @@ import math
 from pathlib import Path
 
 from detservo.datasets.canonical import Dataset, safe_relpath
+from detservo.datasets.checks import is_four_numbers
 from detservo.datasets.source import Source, SourceBox, SourceItem, read_text
 from detservo.errors import DetservoError
 
@@ -119,11 +120,7 @@ def read(files: list[Path], image_root: Path | None = None) -> Source:
                 item.fail("unknown-class", where, f"category_id {cid} is not among the categories")
                 continue
             bbox = ann.get("bbox")
-            if not (
-                isinstance(bbox, list)
-                and len(bbox) == 4
-                and all(isinstance(v, (int, float)) for v in bbox)
-            ):
+            if not is_four_numbers(bbox):
                 item.fail("bad-box", where, f"bbox must be 4 numbers [x, y, w, h], got {bbox!r}")
                 continue
             if not all(math.isfinite(v) for v in bbox):
