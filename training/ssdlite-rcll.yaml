@@ -4,13 +4,15 @@ model: ssdlite320_mobilenet_v3_large
 weights: none           # coco | none | PATH. No model hub is reachable here; where one is, --weights coco is the paper's recipe
 train: all               # head | head+neck | all
 input_size: 320          # fixed square input of SSDlite 320
-epochs: 30
+anchor_scales: [0.03, 0.5]  # default boxes 10-230 px at 320 (torchvision: 0.2-0.95, 64 px and up; our objects are 10-20 px)
+epochs: 7                # about 95 min on 2 cores at 5 images/s (4000 training images)
 batch_size: 16
 optimizer: {name: sgd, lr: 0.04, momentum: 0.9, weight_decay: 4.0e-5}
 schedule: {kind: cosine, warmup_iters: 200, warmup_factor: 0.001, min_lr_factor: 0.01}
 augment: augment-synth.yaml   # relative to this file
 patience: 8
-precision: auto          # bf16 autocast on a CPU with AMX, AMP on CUDA
+precision: fp32          # measured in the training loop, 2 threads: fp32 5.3 images/s, bf16 3.6 (depthwise convs gain nothing from AMX)
 channels_last: true
 workers: 2
 seed: 0
+val_every: 3              # validation + precise BN costs about a minute

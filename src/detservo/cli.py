@@ -316,6 +316,10 @@ def data_synth(
     ] = None,
     workers: Annotated[int, typer.Option(help="Worker processes.")] = 2,
     overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
+    split: Annotated[
+        str | None,
+        typer.Option(help="Put every image into this one split (e.g. test) instead of the config's."),
+    ] = None,
 ):
     """Render a synthetic RCLL dataset (workpiece, conveyor, slide) with ground truth.
 
@@ -323,7 +327,9 @@ def data_synth(
     """
     from detservo.datasets.synth import synthesize
 
-    summary = synthesize(out, n, seed=seed, config=config, workers=workers, overwrite=overwrite)
+    summary = synthesize(
+        out, n, seed=seed, config=config, workers=workers, overwrite=overwrite, split=split
+    )
     splits = ", ".join(f"{k}: {v}" for k, v in summary["splits"].items())
     typer.echo(f"wrote {out}: {summary['images']} images, {summary['boxes']} boxes ({splits})")
 

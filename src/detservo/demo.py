@@ -1,8 +1,15 @@
-"""The main job (``./run demo``): the whole pipeline as far as it exists, end to end.
+"""The main job (``./run demo``): the shipped model, from test images to grasps.
 
-Today: render a synthetic RCLL dataset, validate it, look at it (stats, preview,
-augmentation preview), export it to darknet and import it back. Each step is the ``detservo`` command a user
-would type, printed before it runs; everything lands under ``out/demo/``.
+1. render a small synthetic RCLL test set (a seed the shipped model never saw) and
+   validate it;
+2. evaluate the shipped fast-tier model (``export/ssdlite-rcll.onnx``) on it: its
+   Table 1 row (AP per class at IoU 0.5 and 0.75, F1, mAP, inferences/s on the CPU),
+   and draw its detections on a few frames;
+3. one ``sim`` attempt, closed loop on the exported model, with video and plots;
+4. a 20-attempt bench, visual servoing against the open-loop baseline.
+
+Each step is the ``detservo`` command a user would type, printed before it runs;
+everything lands under ``out/demo/``.
 """
 
 from __future__ import annotations
@@ -13,63 +20,58 @@ import time
 from pathlib import Path
 
 from detservo.cli import main as detservo
+from detservo.errors import DetservoError
+
+MODEL = Path("export/ssdlite-rcll.onnx")
 
 
 def step(*args: object) -> None:
     argv = [str(a) for a in args]
     print(f"\n$ detservo {' '.join(argv)}", flush=True)
+    t = time.perf_counter()
     code = detservo(argv)
     if code != 0:
         print(f"demo: step failed with exit code {code}", file=sys.stderr)
         sys.exit(code)
+    print(f"  ({time.perf_counter() - t:.1f} s)", flush=True)
 
 
-def run(out: Path = Path("out/demo")) -> None:
+def run(out: Path = Path("out/demo"), model: Path = MODEL) -> None:
     t0 = time.perf_counter()
+    if not model.is_file() or not model.with_suffix(".json").is_file():
+        raise SystemExit(f"error: {model}: the shipped model or its card is missing")
     if out.exists():
         shutil.rmtree(out)
     out.mkdir(parents=True)
-    ds = out / "rcll-synth"
-    step("data", "synth", "--out", ds, "--n", 200, "--seed", 0)
-    step("data", "validate", ds, "--json", out / "validate.json")
-    step("data", "stats", ds, "--plot", out / "stats.png")
-    step("data", "preview", ds, "--split", "train", "--n", 12, "--out", out / "preview.png")
+    test = out / "rcll-test"
+    step("data", "synth", "--out", test, "--n", 200, "--seed", 7, "--split", "test")
+    step("data", "validate", test, "--json", out / "validate.json")
+    step("eval", "--data", test, "--model", model, "--split", "test", "--out", out / "eval")
+    frames = sorted((test / "images" / "test").glob("*.jpg"))[:6]
+    step("predict", "--model", model, *frames, "--out", out / "predictions")
     step(
-        "data",
-        "preview",
-        ds,
-        "--split",
-        "train",
-        "--n",
-        6,
-        "--augment",
-        "training/augment-synth.yaml",
-        "--out",
-        out / "augment-preview.png",
-    )
-    step("data", "export", ds, "--format", "darknet", "--out", out / "darknet")
+        "sim", "--model", model, "--task", "pick:C-BS:output", "--start", 3,
+        "--video", "--out", out / "sim",
+    )  # fmt: skip
     step(
-        "data",
-        "import",
-        out / "darknet" / "obj.data",
-        "--format",
-        "darknet",
-        "--out",
-        out / "reimported",
-    )
+        "bench", "--model", model, "--method", "both", "--attempts", 20,
+        "--out", out / "bench",
+    )  # fmt: skip
     print(f"\ndemo done in {time.perf_counter() - t0:.1f} s. Written:")
-    outputs = (
-        "rcll-synth",
-        "validate.json",
-        "stats.png",
-        "preview.png",
-        "augment-preview.png",
-        "darknet",
-        "reimported",
-    )
-    for name in outputs:
-        print(f"  {out / name}")
+    outputs = {
+        "rcll-test": "200 rendered test images with ground truth (seed 7)",
+        "validate.json": "the test set's validation report",
+        "eval": "Table 1 row: metrics.json, table, PR curves, confusion matrix",
+        "predictions": "the shipped model's detections drawn on 6 frames",
+        "sim": "one closed-loop attempt: sim.json, plots, camera video",
+        "bench": "20 attempts, visual servoing vs open loop: table, attempts.csv, figure",
+    }
+    for name, what in outputs.items():
+        print(f"  {out / name}: {what}")
 
 
 if __name__ == "__main__":
-    run(Path(sys.argv[1]) if len(sys.argv) > 1 else Path("out/demo"))
+    try:
+        run(Path(sys.argv[1]) if len(sys.argv) > 1 else Path("out/demo"))
+    except DetservoError as exc:
+        raise SystemExit(f"error: {exc}") from None

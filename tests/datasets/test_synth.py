@@ -143,3 +143,21 @@ def test_a_killed_run_leaves_no_dataset_at_out(tmp_path):
         if proc.poll() is None:
             proc.kill()
     assert not out.exists()
+
+
+def test_one_split_holds_every_image_with_the_same_pixels(synth_pair, tmp_path):
+    synthesize(tmp_path / "test-only", 10, seed=7, workers=1, progress=False, split="test")
+    ds = load(tmp_path / "test-only")
+    assert list(ds.splits) == ["test"] and len(ds["test"]) == 10
+    # the split changes where images go, not what is rendered
+    ref = load(synth_pair[0])
+    ref_by_index = {
+        Path(r["file_name"]).stem: r for s in ref.splits.values() for r in s.images
+    }
+    for rec in ds["test"].images:
+        twin = ref_by_index[Path(rec["file_name"]).stem]
+        assert (tmp_path / "test-only" / "images" / rec["file_name"]).read_bytes() == (
+            synth_pair[0] / "images" / twin["file_name"]
+        ).read_bytes()
+    with pytest.raises(Exception, match="plain split name"):
+        synthesize(tmp_path / "bad", 2, seed=7, workers=1, progress=False, split="../x")

@@ -191,3 +191,45 @@ def test_checkpoint_with_other_classes_needs_explicit_train(tiny, tmp_path):
         max_steps_per_epoch=1,
     )
     assert result.history
+
+
+def _anchor_sides(model, size=320):
+    from torchvision.models.detection.image_list import ImageList
+
+    x = torch.zeros(1, 3, size, size)
+    model.eval()
+    with torch.no_grad():
+        feats = list(model.backbone(x).values())
+    a = model.anchor_generator(ImageList(x, [(size, size)]), feats)[0]
+    return ((a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])).sqrt()
+
+
+def test_anchor_scales_set_the_default_box_sizes_and_keep_the_head():
+    default = build_model(SSD, 3, 320)
+    small = build_model(SSD, 3, 320, anchor_scales=(0.03, 0.5))
+    # square anchors of level 0 are s_min * 320 (clipped boxes aside): 0.2 -> 64 px, 0.03 -> 9.6 px
+    assert _anchor_sides(default).min().item() == pytest.approx(64.0, abs=1e-3)
+    assert _anchor_sides(small).min().item() == pytest.approx(9.6, abs=1e-3)
+    assert {k: v.shape for k, v in default.state_dict().items()} == {
+        k: v.shape for k, v in small.state_dict().items()
+    }
+    with pytest.raises(DetservoError, match="SSD models only"):
+        build_model("fasterrcnn_mobilenet_v3_large_fpn", 3, 320, anchor_scales=(0.03, 0.5))
+    with pytest.raises(DetservoError, match="0 < min < max"):
+        build_model(SSD, 3, 320, anchor_scales=(0.5, 0.1))
+
+
+def test_anchor_scales_travel_with_the_checkpoint(tiny, tmp_path):
+    from detservo.export.torch_model import load_torch_model
+
+    run = tmp_path / "r"
+    train(tiny, recipe(epochs=1, anchor_scales=[0.05, 0.6]), run, max_steps_per_epoch=1)
+    model, _ = load_torch_model(run / "weights" / "last.pt")
+    assert _anchor_sides(model).min().item() == pytest.approx(16.0, abs=1e-3)
+    with pytest.raises(DetservoError, match="anchor_scales"):
+        train(
+            tiny,
+            recipe(weights=str(run / "weights" / "last.pt"), epochs=1),
+            tmp_path / "s",
+            max_steps_per_epoch=1,
+        )

@@ -2,7 +2,10 @@
 less data than training from scratch.
 
 No model hub is reachable, so the "off-the-shelf" model is our own: SSDlite-320
-trained from random weights on a large synthetic RCLL set (the base). The small
+trained from random weights on a large synthetic RCLL set (the base: by default the
+fast tier's own run, ``--base runs/ssdlite-rcll/weights/best.pt``, trained on the
+4000 training images of datasets/rcll-synth; without ``--base`` the script renders
+and trains a smaller one). The small
 datasets come from a shifted domain (training/experiments/shifted-domain.yaml:
 another camera, darker warmer light, more colour variation and noise). For each
 size K of the small training set, three arms get the same budget of images seen:
@@ -15,7 +18,8 @@ Each arm is scored on the shifted domain's test split (darknet-style mAP at
 IoU 0.5 and 0.75). Results: ``OUT/results.json`` and ``OUT/results.md``.
 
     python training/experiments/pretrain_finetune.py --out runs/pretrain-finetune \
-        --base-images 2000 --base-epochs 6 --sizes 25 50 100 200 --budget 960
+        --base runs/ssdlite-rcll/weights/best.pt --shift-images 1000 --sizes 50 200 \
+        --budget 1600
 """
 
 from __future__ import annotations
@@ -33,11 +37,10 @@ from detservo.config import from_dict, to_dict
 from detservo.datasets import load
 from detservo.datasets.synth import synthesize
 from detservo.evaluation.metrics import evaluate
-from detservo.training.checkpoint import load_checkpoint
+from detservo.export.torch_model import load_torch_model
 from detservo.training.loop import train
 from detservo.training.predict import predict_split
 from detservo.training.recipe import TrainRecipe, load_recipe
-from detservo.training.registry import build_model, set_inference_limits
 
 HERE = Path(__file__).resolve().parent
 RECIPE = HERE.parent / "ssdlite-rcll.yaml"
@@ -62,10 +65,7 @@ def subset(src: Path, dst: Path, k: int) -> Path:
 
 
 def score(checkpoint: Path, data: Path) -> dict:
-    ckpt = load_checkpoint(checkpoint)
-    model = build_model(ckpt["model_name"], ckpt["num_classes"], ckpt["input_size"])
-    model.load_state_dict(ckpt["model"])
-    set_inference_limits(model, 0.001, 100)
+    model, _ = load_torch_model(checkpoint, score_threshold=0.001, max_detections=100)
     ds = load(data)
     preds = predict_split(model, ds["test"], torch.device("cpu"))
     m = evaluate(ds["test"], preds, ds.class_names)
@@ -79,6 +79,8 @@ def score(checkpoint: Path, data: Path) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=Path("runs/pretrain-finetune"))
+    ap.add_argument("--base", type=Path, default=None, help="base checkpoint (else trained here)")
+    ap.add_argument("--arms", nargs="+", default=["head", "all", "scratch"])
     ap.add_argument("--base-images", type=int, default=2000)
     ap.add_argument("--base-epochs", type=int, default=6)
     ap.add_argument("--shift-images", type=int, default=700)
@@ -92,24 +94,35 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     base_data, shift_data = out / "data-base", out / "data-shift"
-    if not base_data.exists():
+    if args.base is None and not base_data.exists():
         synthesize(base_data, args.base_images, seed=101)
     if not shift_data.exists():
         synthesize(shift_data, args.shift_images, seed=202, config=HERE / "shifted-domain.yaml")
     recipe = from_dict(
         TrainRecipe,
-        {**to_dict(load_recipe(RECIPE)), "weights": "none", "epochs": args.base_epochs, "batch_size": 16,
-         "schedule": {"kind": "cosine", "warmup_iters": 50}, "val_every": 2},
-    )
-    base_ckpt = out / "base" / "weights" / "best.pt"
-    if not base_ckpt.exists():
-        train(base_data, recipe, out / "base")
-    results = {
-        "base": {
-            "on_base_test": score(base_ckpt, base_data),
-            "on_shift_test": score(base_ckpt, shift_data),
+        {
+            **to_dict(load_recipe(RECIPE)),
+            "weights": "none",
+            "epochs": args.base_epochs,
+            "batch_size": 16,
+            "schedule": {"kind": "cosine", "warmup_iters": 50},
+            "val_every": 2,
         },
-        "runs": [],
+    )
+    if args.base is None:
+        base_ckpt = out / "base" / "weights" / "best.pt"
+        if not base_ckpt.exists():
+            train(base_data, recipe, out / "base")
+    else:
+        base_ckpt = args.base
+    results_path = out / "results.json"
+    previous = json.loads(results_path.read_text()) if results_path.exists() else {"runs": []}
+    results = {
+        "base": {"checkpoint": str(base_ckpt), "on_shift_test": score(base_ckpt, shift_data)}
+        if Path(base_ckpt).exists()
+        else previous.get("base"),
+        # rows of arms not run this time are kept (the arms can run in separate calls)
+        "runs": [r for r in previous["runs"] if r["arm"] not in args.arms],
         "args": {k: str(v) for k, v in vars(args).items()},
     }
     for k in args.sizes:
@@ -121,7 +134,8 @@ def main() -> None:
             "all": (str(base_ckpt), "all"),
             "scratch": ("none", "all"),
         }
-        for arm, (weights, mode) in arms.items():
+        for arm in args.arms:
+            weights, mode = arms[arm]
             run = out / f"{arm}-{k}"
             if run.exists():
                 shutil.rmtree(run)
@@ -157,15 +171,16 @@ def main() -> None:
     for k in args.sizes:
         cells = []
         for arm in ("head", "all", "scratch"):
-            row = next(r for r in results["runs"] if r["images"] == k and r["arm"] == arm)
-            cells.append(f"{row['map50']:.3f} / {row['map75']:.3f}")
+            row = next((r for r in results["runs"] if r["images"] == k and r["arm"] == arm), None)
+            cells.append("not run" if row is None else f"{row['map50']:.3f} / {row['map75']:.3f}")
         lines.append(f"| {k} | " + " | ".join(cells) + " |")
     b = results["base"]
     lines.append("")
-    lines.append(
-        f"Base model: mAP@0.5 {b['on_base_test']['map50']:.3f} on its own test split, "
-        f"{b['on_shift_test']['map50']:.3f} on the shifted test split (no fine-tuning)."
-    )
+    if b:
+        lines.append(
+            f"Base model {b['checkpoint']}: mAP@0.5 {b['on_shift_test']['map50']:.3f} / "
+            f"@0.75 {b['on_shift_test']['map75']:.3f} on the shifted test split, no fine-tuning."
+        )
     lines.append(f"Total wall time {time.perf_counter() - t0:.0f} s.")
     (out / "results.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -14,6 +14,8 @@ size), ``visibility`` and ``truncated`` (DESIGN.md).
 
 from __future__ import annotations
 
+import dataclasses
+
 import multiprocessing as mp
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -178,13 +180,22 @@ def synthesize(
     workers: int = 2,
     overwrite: bool = False,
     progress: bool = True,
+    split: str | None = None,
 ) -> dict[str, Any]:
-    """Render ``n`` images into a canonical dataset at ``out``; returns a summary."""
+    """Render ``n`` images into a canonical dataset at ``out``; returns a summary.
+
+    ``split`` puts every image into that one split instead of the config's fractions
+    (a test set rendered with another seed, for instance).
+    """
     if n < 1:
         raise DetservoError(f"--n must be >= 1, got {n}")
     if workers < 1:
         raise DetservoError(f"--workers must be >= 1, got {workers}")
     cfg, base = load_synth_config(config)
+    if split is not None:
+        if not split or "/" in split or split.startswith("."):
+            raise DetservoError(f"--split must be a plain split name, got {split!r}")
+        cfg = dataclasses.replace(cfg, splits={split: 1.0})
     spec = DatasetSpec.load(_resolve(base, cfg.spec))
     if tuple(spec.names) != LABEL_CLASSES:
         raise ConfigError(
@@ -199,7 +210,8 @@ def synthesize(
         {
             **spec.provenance,
             "source": "detservo data synth",
-            "command": f"detservo data synth --n {n} --seed {seed}",
+            "command": f"detservo data synth --n {n} --seed {seed}"
+            + (f" --split {split}" if split else ""),
             "seed": seed,
             "n": n,
             "config": to_dict(cfg),

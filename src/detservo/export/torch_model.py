@@ -25,10 +25,16 @@ def load_torch_model(
             "not a detservo checkpoint (needs model_name, num_classes, input_size, spec)",
             where=checkpoint,
         )
-    model = build_model(ck["model_name"], int(ck["num_classes"]), int(ck["input_size"]))
+    recipe = ck.get("recipe") or {}
+    scales = recipe.get("anchor_scales")
+    model = build_model(
+        ck["model_name"],
+        int(ck["num_classes"]),
+        int(ck["input_size"]),
+        tuple(scales) if scales is not None else None,
+    )
     model.load_state_dict(model_state(ck))
     model.eval()
-    recipe = ck.get("recipe") or {}
     set_inference_limits(
         model,
         recipe.get("val_score_threshold", 0.001) if score_threshold is None else score_threshold,

@@ -124,8 +124,9 @@ def closed_loop_rows(quick: bool = False) -> list[PerfRow]:
             "render + labels + control + robot; " + note,
         ),
     ]
-    model = os.environ.get("DETSERVO_PERF_MODEL")
-    if model:
+    # the shipped model unless another is named; the rows need no model to exist
+    model = os.environ.get("DETSERVO_PERF_MODEL") or "export/ssdlite-rcll.onnx"
+    if os.path.isfile(model):
         from detservo.servo.detector import Detector
 
         for threads in (1, 2):

@@ -30,6 +30,7 @@ from detservo.evaluation.metrics import evaluate
 from detservo.training import distributed
 from detservo.training.batchnorm import recalibrate_batchnorm
 from detservo.training.checkpoint import (
+    FORMAT,
     annotations_hash,
     load_checkpoint,
     model_state,
@@ -91,6 +92,14 @@ def init_weights(
                 "pass --train head|head+neck|all to train a new class head",
                 where=recipe.weights,
             )
+    theirs_anchors = (ckpt.get("recipe") or {}).get("anchor_scales")
+    ours_anchors = list(recipe.anchor_scales) if recipe.anchor_scales is not None else None
+    if ckpt.get("format") == FORMAT and theirs_anchors != ours_anchors:
+        raise DetservoError(
+            f"checkpoint was trained with anchor_scales {theirs_anchors}, the recipe has "
+            f"{ours_anchors}: its box head would decode against other anchors",
+            where=recipe.weights,
+        )
     copied, kept = adapt_state_dict(model, model_state(ckpt))
     return f"{recipe.weights} ({len(copied)} tensors copied, {len(kept)} re-initialised)"
 
@@ -167,7 +176,9 @@ class Trainer:
         torch.manual_seed(recipe.seed)
         random.seed(recipe.seed)
         np.random.seed(recipe.seed % 2**32)
-        self.model = build_model(recipe.model, len(self.names), recipe.input_size)
+        self.model = build_model(
+            recipe.model, len(self.names), recipe.input_size, recipe.anchor_scales
+        )
         set_inference_limits(self.model, recipe.val_score_threshold, recipe.max_detections)
         if checkpoint:
             self.model.load_state_dict(checkpoint["model"])

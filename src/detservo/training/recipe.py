@@ -52,6 +52,7 @@ class TrainRecipe:
     weights: str = "coco"  # coco | none | path to a checkpoint or torchvision state dict
     train: TrainMode = "all"
     input_size: int = 320  # SSD: the fixed square input; R-CNN family: the shorter side
+    anchor_scales: tuple[float, float] | None = None  # SSD only: default-box scale range
     epochs: int = 10
     batch_size: int = 8
     optimizer: OptimizerConfig = field(default_factory=OptimizerConfig)

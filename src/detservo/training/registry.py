@@ -22,6 +22,7 @@ from pathlib import Path
 import torch
 import torchvision
 from torchvision.models import detection
+from torchvision.models.detection.anchor_utils import DefaultBoxGenerator
 
 from detservo.errors import DetservoError
 
@@ -47,19 +48,46 @@ def _builder_kwargs(name: str, input_size: int) -> dict:
     return {"min_size": input_size, "max_size": round(input_size * 4 / 3)}
 
 
-def build_model(name: str, num_classes: int, input_size: int) -> torch.nn.Module:
-    """A randomly initialised detector for ``num_classes`` dataset classes (+ background)."""
+def build_model(
+    name: str,
+    num_classes: int,
+    input_size: int,
+    anchor_scales: tuple[float, float] | None = None,
+) -> torch.nn.Module:
+    """A randomly initialised detector for ``num_classes`` dataset classes (+ background).
+
+    ``anchor_scales = (s_min, s_max)`` (SSD models only) replaces the default boxes'
+    scale range. For the m feature maps the anchor side at level k is
+    ``s_k = s_min + (s_max - s_min) k / (m - 1)`` times the input size (plus the
+    geometric mean with ``s_{k+1}``, and the aspect-ratio variants), as in the SSD
+    paper. torchvision's SSDlite uses (0.2, 0.95): the smallest anchor is 64 px at
+    320 input, too big for objects of 10-20 px. The anchors per location, and so the
+    head's shapes, stay the same, so COCO weights still fit.
+    """
     if name not in available_models():
         raise DetservoError(
             f"unknown model '{name}' (torchvision detection models: {', '.join(available_models())})"
         )
-    return torchvision.models.get_model(
+    model = torchvision.models.get_model(
         name,
         weights=None,
         weights_backbone=None,
         num_classes=num_classes + 1,
         **_builder_kwargs(name, input_size),
     )
+    if anchor_scales is not None:
+        generator = getattr(model, "anchor_generator", None)
+        if not isinstance(generator, DefaultBoxGenerator):
+            raise DetservoError(f"anchor_scales applies to SSD models only, not {name}")
+        low, high = anchor_scales
+        if not 0 < low < high <= 1:
+            raise DetservoError(
+                f"anchor_scales must satisfy 0 < min < max <= 1, got {anchor_scales}"
+            )
+        model.anchor_generator = DefaultBoxGenerator(
+            generator.aspect_ratios, min_ratio=low, max_ratio=high, clip=generator.clip
+        )
+    return model
 
 
 def set_inference_limits(
