@@ -318,7 +318,9 @@ def data_synth(
     overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
     split: Annotated[
         str | None,
-        typer.Option(help="Put every image into this one split (e.g. test) instead of the config's."),
+        typer.Option(
+            help="Put every image into this one split (e.g. test) instead of the config's."
+        ),
     ] = None,
 ):
     """Render a synthetic RCLL dataset (workpiece, conveyor, slide) with ground truth.

@@ -151,9 +151,7 @@ def test_one_split_holds_every_image_with_the_same_pixels(synth_pair, tmp_path):
     assert list(ds.splits) == ["test"] and len(ds["test"]) == 10
     # the split changes where images go, not what is rendered
     ref = load(synth_pair[0])
-    ref_by_index = {
-        Path(r["file_name"]).stem: r for s in ref.splits.values() for r in s.images
-    }
+    ref_by_index = {Path(r["file_name"]).stem: r for s in ref.splits.values() for r in s.images}
     for rec in ds["test"].images:
         twin = ref_by_index[Path(rec["file_name"]).stem]
         assert (tmp_path / "test-only" / "images" / rec["file_name"]).read_bytes() == (

@@ -15,7 +15,6 @@ size), ``visibility`` and ``truncated`` (DESIGN.md).
 from __future__ import annotations
 
 import dataclasses
-
 import multiprocessing as mp
 from dataclasses import dataclass, field
 from pathlib import Path
