@@ -87,3 +87,21 @@ def test_small_overshoot_is_a_warning(canonical):
     report = validate(canonical)
     assert report.ok
     assert report.counts("warning") == {"box-needs-clipping": 1}
+
+
+def test_classes_without_physical_size_get_a_note(canonical, tmp_path):
+    import yaml
+
+    root = tmp_path / "ds"
+    shutil.copytree(canonical, root)
+    spec = yaml.safe_load((root / "dataset.yaml").read_text())
+    for c in spec["classes"]:
+        c.update(width=0.04, height=0.025)
+    (root / "dataset.yaml").write_text(yaml.safe_dump(spec))
+    assert "no-size" not in validate(root).counts("note")
+    del spec["classes"][0]["width"]
+    (root / "dataset.yaml").write_text(yaml.safe_dump(spec))
+    report = validate(root)
+    assert report.ok and report.counts("note")["no-size"] == 1
+    note = next(f for f in report.findings if f.kind == "no-size")
+    assert spec["classes"][0]["name"] in note.message

@@ -159,6 +159,10 @@ def test_bad_training_inputs(tiny, tmp_path, cli):
     (tmp_path / "bad.yaml").write_text(f"model: {SSD}\nepoch: 3\n")
     r = cli("train", "--data", tiny, "--recipe", tmp_path / "bad.yaml")
     assert r.code == 1 and "unknown key 'epoch'" in r.err and "bad.yaml" in r.err
+    (tmp_path / "copied.yaml").write_text(f"model: {SSD}\naugment: augment-missing.yaml\n")
+    r = cli("train", "--data", tiny, "--recipe", tmp_path / "copied.yaml")
+    assert r.code == 1 and "augment-missing.yaml is neither beside the recipe" in r.err
+    assert "copied.yaml" in r.err
     ann = tiny / "annotations" / "train.json"
     data = json.loads(ann.read_text())
     data["images"][0]["width"] = 20

@@ -33,6 +33,14 @@ def validate_dataset(
 ) -> Report:
     report = Report()
     root = dataset.root
+    for c in dataset.spec.classes:
+        if c.width is None or c.height is None:
+            report.note(
+                "no-size",
+                "dataset.yaml",
+                f"class '{c.name}' has no width/height (metres): fine for training, but the "
+                "servo triangulates from them; add them before training a model for a robot",
+            )
     want_cats = [(c["id"], c["name"]) for c in categories(dataset.spec)]
     n_classes = len(want_cats)
     image_ids: dict[int, str] = {}

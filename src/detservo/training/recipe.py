@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from detservo.config import load_config
+from detservo.errors import ConfigError
 
 TrainMode = Literal["head", "head+neck", "all"]
 
@@ -91,4 +92,10 @@ def load_recipe(path: str | Path | dict) -> TrainRecipe:
         beside = Path(path).parent / recipe.augment
         if beside.exists():
             recipe = dataclasses.replace(recipe, augment=str(beside))
+        elif not Path(recipe.augment).exists():
+            raise ConfigError(
+                f"augment: {recipe.augment} is neither beside the recipe ({beside}) nor "
+                "relative to the working folder",
+                where=path,
+            )
     return recipe
