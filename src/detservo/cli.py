@@ -647,6 +647,12 @@ def sim_cmd(
     false_positives: Annotated[float, typer.Option(help="Oracle false positives per frame.")] = 0.0,
     slip: Annotated[float, typer.Option(help="Base slip (relative std per axis).")] = 0.0,
     render: Annotated[bool, typer.Option(help="Oracle on rendered frames.")] = False,
+    robot: Annotated[
+        str | None,
+        typer.Option(
+            help="Robot YAML (camera, limits, offsets) or a shipped name; default robotino."
+        ),
+    ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ):
     """One simulated grasping attempt: prints outcome, time and transitions; with --out writes
@@ -673,6 +679,7 @@ def sim_cmd(
         slip,
         render,
         "gif" if gif else "mp4",
+        robot,
     )
     if json_out:
         d = res.to_json()
@@ -709,6 +716,12 @@ def bench_cmd(
     false_positives: Annotated[float, typer.Option(help="Oracle false positives per frame.")] = 0.0,
     slip: Annotated[float, typer.Option(help="Base slip (relative std per axis).")] = 0.0,
     render: Annotated[bool, typer.Option(help="Oracle on rendered frames (slower).")] = False,
+    robot: Annotated[
+        str | None,
+        typer.Option(
+            help="Robot YAML (camera, limits, offsets) or a shipped name; default robotino."
+        ),
+    ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the results as JSON.")] = False,
 ):
     """The paper's protocol on the simulator for visual servoing and the open-loop baseline:
@@ -732,7 +745,9 @@ def bench_cmd(
         def progress(done, total):
             prog.update(task_id, completed=done, total=total)
 
-        results = bm.run_bench(proto, methods, cfg, model, attempts, workers, seed, progress)
+        results = bm.run_bench(
+            proto, methods, cfg, model, attempts, workers, seed, progress, robot=robot
+        )
     paths = bm.write_outputs(out, proto, results) if out is not None else []
     if json_out:
         typer.echo(json.dumps(bm.results_json(proto, results), indent=2))

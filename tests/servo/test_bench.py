@@ -130,3 +130,41 @@ def test_sim_cli_json_and_log(tmp_path, capsys):
     capsys.readouterr()
     assert main(["sim", "--model", "oracle", "--task", "pick:C-XX:input"]) == 1
     assert "C-XX" in capsys.readouterr().err
+
+
+def test_bench_and_sim_take_a_robot_yaml(tmp_path):
+    """A slower robot (base speed limits halved) takes longer on the same seeded attempt."""
+    from pathlib import Path
+
+    import yaml
+
+    src = Path(__file__).resolve().parents[2] / "servo" / "robots" / "robotino.yaml"
+    robot = yaml.safe_load(src.read_text())
+    for axis in ("x", "y", "yaw"):
+        robot["base"][axis]["v_max"] /= 2
+    path = tmp_path / "slow.yaml"
+    path.write_text(yaml.safe_dump(robot))
+    proto = bm.load_protocol("paper-100")
+    fast = bm.run_bench(proto, ("vs",), n=1, workers=1)["vs"][0]
+    slow = bm.run_bench(proto, ("vs",), n=1, workers=1, robot=str(path))["vs"][0]
+    assert fast["success"] and slow["success"]
+    assert slow["time_s"] > fast["time_s"]  # same seed: equal times if the YAML were ignored
+    r = CliRunner().invoke(
+        app,
+        [
+            "sim",
+            "--model",
+            "oracle",
+            "--task",
+            fast["task"],
+            "--start",
+            str(fast["start"]),
+            "--seed",
+            str(fast["seed"]),
+            "--robot",
+            str(path),
+            "--json",
+        ],  # fmt: skip
+    )
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.output)["time_s"] == pytest.approx(slow["time_s"])

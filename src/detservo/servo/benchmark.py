@@ -27,6 +27,7 @@ import numpy as np
 
 from detservo.config import load_config
 from detservo.errors import DetservoError
+from detservo.servo.robot import load_robot
 from detservo.servo.sim import SimConfig, Simulation
 
 BENCH_DIR = Path(__file__).resolve().parents[3] / "servo" / "benchmarks"
@@ -109,19 +110,18 @@ def _detector(model):
 
 
 @lru_cache(maxsize=8)
-def _shared(layout: str, model):
+def _shared(layout: str, model, robot: str | None = None):
     """Per process: the layout, robot, baseline and detector, loaded once."""
     from detservo.scene.layout import load_layout
     from detservo.servo.openloop import load_baseline
-    from detservo.servo.robot import load_robot
 
-    return load_layout(layout), load_robot(), load_baseline(), _detector(model)
+    return load_layout(layout), load_robot(robot), load_baseline(), _detector(model)
 
 
 def run_attempt(job) -> dict:
     """One attempt (top level, so worker processes can run it)."""
-    method, a, layout, cfg, model = job
-    lay, robot, baseline, det = _shared(layout, model)
+    method, a, layout, cfg, model, robot_source = job
+    lay, robot, baseline, det = _shared(layout, model, robot_source)
     sim = Simulation(
         a.task,
         a.start,
@@ -137,15 +137,25 @@ def run_attempt(job) -> dict:
     return _row(method, a, sim.run())
 
 
-def run_chain(proto: Protocol, method: str, cfg: SimConfig, model="oracle", seed=0) -> list[dict]:
+def run_chain(
+    proto: Protocol, method: str, cfg: SimConfig, model="oracle", seed=0, robot=None
+) -> list[dict]:
     """The tasks one after the other, each from the previous end pose (true)."""
     pose = tuple(proto.starts[0])
     rows = []
     det = _detector(model)
+    robot_cfg = load_robot(robot)
     for k, task in enumerate(proto.tasks):
         a = Attempt(k, 0, pose, task, seed * 100003 + k)
         sim = Simulation(
-            task, pose, layout=proto.layout, cfg=cfg, seed=a.seed, detector=det, method=method
+            task,
+            pose,
+            layout=proto.layout,
+            robot=robot_cfg,
+            cfg=cfg,
+            seed=a.seed,
+            detector=det,
+            method=method,
         )
         res = sim.run()
         rows.append(_row(method, a, res))
@@ -162,15 +172,19 @@ def run_bench(
     workers: int | None = None,
     seed: int = 0,
     progress=None,
+    robot: str | None = None,
 ) -> dict[str, list[dict]]:
-    """``{method: [row per attempt]}``; ``progress(done, total)`` after each attempt."""
+    """``{method: [row per attempt]}``; ``progress(done, total)`` after each attempt;
+    ``robot``: a robot YAML path or shipped name (default robotino)."""
     cfg = cfg or SimConfig()
     for m in methods:
         if m not in METHODS:
             raise DetservoError(f"method must be one of {', '.join(METHODS)}, got {m!r}")
     if proto.mode == "chain":
-        return {m: run_chain(proto, m, cfg, model, seed) for m in methods}
-    jobs = [(m, a, proto.layout, cfg, model) for m in methods for a in attempts(proto, n, seed)]
+        return {m: run_chain(proto, m, cfg, model, seed, robot) for m in methods}
+    jobs = [
+        (m, a, proto.layout, cfg, model, robot) for m in methods for a in attempts(proto, n, seed)
+    ]
     workers = workers or os.cpu_count() or 1
     rows: list[dict] = []
     if workers <= 1:

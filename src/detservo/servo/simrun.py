@@ -7,6 +7,7 @@ from pathlib import Path
 
 from detservo.errors import DetservoError
 from detservo.servo.benchmark import _detector, bench_config, load_protocol
+from detservo.servo.robot import load_robot
 from detservo.servo.sim import SimResult, Simulation
 
 
@@ -25,6 +26,7 @@ def run_sim(
     slip: float = 0.0,
     render: bool = False,
     video_format: str = "mp4",
+    robot: str | None = None,
 ) -> tuple[SimResult, list[Path]]:
     """Run one attempt from start pose ``start`` of ``protocol``; write into ``out``:
     ``sim.json`` (DESIGN.md sim schema plus the per-cycle trace), ``trajectory.png``,
@@ -48,6 +50,7 @@ def run_sim(
         task,
         tuple(proto.starts[start]),
         layout=proto.layout,
+        robot=load_robot(robot),
         cfg=cfg,
         seed=seed,
         detector=_detector(model),
