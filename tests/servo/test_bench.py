@@ -149,22 +149,7 @@ def test_bench_and_sim_take_a_robot_yaml(tmp_path):
     slow = bm.run_bench(proto, ("vs",), n=1, workers=1, robot=str(path))["vs"][0]
     assert fast["success"] and slow["success"]
     assert slow["time_s"] > fast["time_s"]  # same seed: equal times if the YAML were ignored
-    r = CliRunner().invoke(
-        app,
-        [
-            "sim",
-            "--model",
-            "oracle",
-            "--task",
-            fast["task"],
-            "--start",
-            str(fast["start"]),
-            "--seed",
-            str(fast["seed"]),
-            "--robot",
-            str(path),
-            "--json",
-        ],  # fmt: skip
-    )
+    args = f"sim --model oracle --task {fast['task']} --start {fast['start']} --seed {fast['seed']}"
+    r = CliRunner().invoke(app, [*args.split(), "--robot", str(path), "--json"])
     assert r.exit_code == 0, r.output
     assert json.loads(r.output)["time_s"] == pytest.approx(slow["time_s"])
