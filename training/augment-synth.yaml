@@ -2,13 +2,14 @@
 # The renders are clean: flat lighting, no sensor noise, no blur, exact colours. On
 # top of the paper's geometry and occlusion steps this recipe adds the photometric
 # variation a real camera brings, and pastes generated textures (no folder needed).
-# Chosen by reasoning about the renderer, not yet by a training comparison.
+# Chosen by reasoning about the renderer, not by a training comparison; the occlusion and
+# rotation probabilities are lowered for a CPU budget of about 25k images seen.
 name: synth
 description: paper geometry + lighter occlusion + camera-like photometric noise, for synthetic data
 
 rotate90:
   quarter_turns: [0, 1, 2, 3]
-  p: 1.0
+  p: 0.5                        # the gripper camera is upright: half the images stay so
 
 crop_and_pad:
   percent: [-0.15, 0.25]
@@ -23,7 +24,7 @@ hide_and_seek:
   fill: dataset_mean
   min_visibility: 0.2           # a box whose object is (almost) all hidden would teach
                                 # the detector to see objects in grey cells: drop it
-  p: 0.5                        # renders have few natural occluders; hide half the time
+  p: 0.3                        # renders have few natural occluders; hide some of the time
 
 cutmix:
   folder: null                  # generated textures: the renders' backgrounds are plain
@@ -32,7 +33,7 @@ cutmix:
   min_visibility: 0.4
   avoid_boxes: false
   cache_size: 64
-  p: 0.5
+  p: 0.3
 
 photometric:
   brightness_contrast: {brightness_limit: 0.25, contrast_limit: 0.25, p: 0.7}
