@@ -627,6 +627,12 @@ def perf(
     _write_json(out, perf_mod.rows_to_json(rows))
 
 
+RobotOption = Annotated[
+    str | None,
+    typer.Option(help="Robot YAML (camera, limits, offsets) or a shipped name; default robotino."),
+]
+
+
 @app.command("sim")
 def sim_cmd(
     model: Annotated[
@@ -647,12 +653,7 @@ def sim_cmd(
     false_positives: Annotated[float, typer.Option(help="Oracle false positives per frame.")] = 0.0,
     slip: Annotated[float, typer.Option(help="Base slip (relative std per axis).")] = 0.0,
     render: Annotated[bool, typer.Option(help="Oracle on rendered frames.")] = False,
-    robot: Annotated[
-        str | None,
-        typer.Option(
-            help="Robot YAML (camera, limits, offsets) or a shipped name; default robotino."
-        ),
-    ] = None,
+    robot: RobotOption = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ):
     """One simulated grasping attempt: prints outcome, time and transitions; with --out writes
@@ -716,12 +717,7 @@ def bench_cmd(
     false_positives: Annotated[float, typer.Option(help="Oracle false positives per frame.")] = 0.0,
     slip: Annotated[float, typer.Option(help="Base slip (relative std per axis).")] = 0.0,
     render: Annotated[bool, typer.Option(help="Oracle on rendered frames (slower).")] = False,
-    robot: Annotated[
-        str | None,
-        typer.Option(
-            help="Robot YAML (camera, limits, offsets) or a shipped name; default robotino."
-        ),
-    ] = None,
+    robot: RobotOption = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the results as JSON.")] = False,
 ):
     """The paper's protocol on the simulator for visual servoing and the open-loop baseline:

@@ -21,8 +21,7 @@ from pathlib import Path
 
 from detservo.cli import main as detservo
 from detservo.errors import DetservoError
-
-MODEL = Path("export/ssdlite-rcll.onnx")
+from detservo.export import SHIPPED_MODEL
 
 
 def step(*args: object) -> None:
@@ -36,7 +35,7 @@ def step(*args: object) -> None:
     print(f"  ({time.perf_counter() - t:.1f} s)", flush=True)
 
 
-def run(out: Path = Path("out/demo"), model: Path = MODEL) -> None:
+def run(out: Path = Path("out/demo"), model: Path = SHIPPED_MODEL) -> None:
     t0 = time.perf_counter()
     if not model.is_file() or not model.with_suffix(".json").is_file():
         raise SystemExit(f"error: {model}: the shipped model or its card is missing")

@@ -35,6 +35,17 @@ def recipe(**kw):
     return from_dict(TrainRecipe, base)
 
 
+def fine_tune_from(tiny, run, out, explicit_train=False, **kw):
+    """One step of training from ``run``'s last checkpoint into ``out``."""
+    return train(
+        tiny,
+        recipe(weights=str(run / "weights" / "last.pt"), epochs=1, **kw),
+        out,
+        explicit_train=explicit_train,
+        max_steps_per_epoch=1,
+    )
+
+
 def test_head_training_freezes_backbone_and_its_batchnorm():
     torch.manual_seed(0)
     model = build_model(SSD, 3, 320)
@@ -181,19 +192,8 @@ def test_checkpoint_with_other_classes_needs_explicit_train(tiny, tmp_path):
     spec = tiny / "dataset.yaml"
     spec.write_text(spec.read_text().replace("name: wedge", "name: cone"))
     with pytest.raises(DetservoError, match="pass --train"):
-        train(
-            tiny,
-            recipe(weights=str(run / "weights" / "last.pt"), epochs=1),
-            tmp_path / "s",
-            max_steps_per_epoch=1,
-        )
-    result = train(
-        tiny,
-        recipe(weights=str(run / "weights" / "last.pt"), epochs=1, train="head"),
-        tmp_path / "t",
-        explicit_train=True,
-        max_steps_per_epoch=1,
-    )
+        fine_tune_from(tiny, run, tmp_path / "s")
+    result = fine_tune_from(tiny, run, tmp_path / "t", train="head", explicit_train=True)
     assert result.history
 
 
@@ -231,9 +231,4 @@ def test_anchor_scales_travel_with_the_checkpoint(tiny, tmp_path):
     model, _ = load_torch_model(run / "weights" / "last.pt")
     assert _anchor_sides(model).min().item() == pytest.approx(16.0, abs=1e-3)
     with pytest.raises(DetservoError, match="anchor_scales"):
-        train(
-            tiny,
-            recipe(weights=str(run / "weights" / "last.pt"), epochs=1),
-            tmp_path / "s",
-            max_steps_per_epoch=1,
-        )
+        fine_tune_from(tiny, run, tmp_path / "s")

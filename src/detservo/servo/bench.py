@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from detservo.export import SHIPPED_MODEL
 from detservo.geometry.planar import compose
 from detservo.geometry.triangulate import triangulate
 from detservo.perf import PerfRow, median_time
@@ -125,7 +126,7 @@ def closed_loop_rows(quick: bool = False) -> list[PerfRow]:
         ),
     ]
     # the shipped model unless another is named; the rows need no model to exist
-    model = os.environ.get("DETSERVO_PERF_MODEL") or "export/ssdlite-rcll.onnx"
+    model = os.environ.get("DETSERVO_PERF_MODEL") or str(SHIPPED_MODEL)
     if os.path.isfile(model):
         from detservo.servo.detector import Detector
 

@@ -228,18 +228,26 @@ class Trainer:
             sampler = torch.utils.data.DistributedSampler(
                 train_data, ctx.world_size, ctx.rank, shuffle=True, seed=recipe.seed
             )
-        loader = torch.utils.data.DataLoader(
+        loader = self._loader(
             train_data,
-            batch_size=recipe.batch_size,
             shuffle=sampler is None,
             sampler=sampler,
-            num_workers=recipe.workers,
-            collate_fn=collate,
             generator=self.generator,
-            worker_init_fn=_worker_init if recipe.workers > 0 else None,
             drop_last=len(train_data) > recipe.batch_size * ctx.world_size,
         )
         return sampler, loader
+
+    def _loader(self, dataset, **kwargs) -> torch.utils.data.DataLoader:
+        """A DataLoader of ``dataset`` with the recipe's batch size and workers."""
+        workers = self.recipe.workers
+        return torch.utils.data.DataLoader(
+            dataset,
+            batch_size=self.recipe.batch_size,
+            num_workers=workers,
+            collate_fn=collate,
+            worker_init_fn=_worker_init if workers > 0 else None,
+            **kwargs,
+        )
 
     def run(self, max_steps_per_epoch: int | None = None) -> TrainResult:
         recipe = self.recipe
@@ -371,14 +379,10 @@ class Trainer:
         """Precise BatchNorm statistics from ``recipe.bn_batches`` training batches (every rank,
         then rank 0's are broadcast), so that eval mode matches what the weights learnt."""
         recipe = self.recipe
-        loader = torch.utils.data.DataLoader(
+        loader = self._loader(
             self.loader.dataset,
-            batch_size=recipe.batch_size,
             shuffle=True,
-            num_workers=recipe.workers,
-            collate_fn=collate,
             generator=torch.Generator().manual_seed(recipe.seed * 1000 + self.epoch),
-            worker_init_fn=_worker_init if recipe.workers > 0 else None,
         )
         recalibrate_batchnorm(self.model, loader, self.frozen, self.ctx.device, recipe.bn_batches)
         distributed.sync_buffers(self.ctx, self.model)
