@@ -42,7 +42,9 @@ def test_eval_checkpoint_and_onnx_side_by_side(exported, ssd_checkpoint, toy_ds,
             assert set(b["ap"]) == set(names)
             assert {"map", "precision", "recall", "f1", "avg_iou"} <= set(b)
             assert b["map"] == pytest.approx(np.mean(list(b["ap"].values())))
-        assert set(m["coco"]) == {"0.5", "0.75", "0.5:0.95"}
+        assert set(m["coco"]) == {"0.5", "0.75", "0.5:0.95", "by_size"}
+        n_val = len(load(toy_ds)["val"].to_coco()["annotations"])
+        assert sum(b["n_gt"] for b in m["coco"]["by_size"].values()) == n_val
         assert any("score floor" in line for line in m["convention_notes"])
         best = m["darknet"]["0.5"]["best_f1"]["score"]
         expected = "no score maximises F1" if best is None else f"{best:.4f}"

@@ -208,3 +208,20 @@ def test_image_without_detections_limits_recall():
     assert res["coco"]["0.5"]["ap"]["c0"] == pytest.approx(
         51 / 101
     )  # 101-point sampling up to r = 0.5
+
+
+def test_coco_ap_by_box_size_hand_case():
+    # image 1 (640 x 480): a 10 x 10 object (tiny) found exactly, a 200 x 200 one (large)
+    # missed; a detection far from both is a false positive of the medium bin (40 x 40)
+    split = make_split(
+        [[(0, (0, 0, 10, 10)), (0, (300, 200, 500, 400))]], n_classes=1, size=(640, 480)
+    )
+    preds = [det(1, 0, (0, 0, 10, 10), 0.9), det(1, 0, (100, 300, 140, 340), 0.8)]
+    by = coco_block(split, preds, ["c0"])["by_size"]
+    assert by["tiny"]["size_px"] == [0, 16] and by["tiny"]["n_gt"] == 1
+    assert by["tiny"]["0.5"] == pytest.approx(1.0) and by["tiny"]["0.75"] == pytest.approx(1.0)
+    assert by["large"]["n_gt"] == 1 and by["large"]["0.5"] == 0.0
+    assert by["small"]["n_gt"] == 0 and by["small"]["0.5"] is None
+    assert by["medium"]["0.5"] is None  # detections but no ground truth: no AP
+    # the all-sizes AP is unchanged by the extra bins: one of two found, at the top score
+    assert coco_block(split, preds, ["c0"])["0.5"]["map"] == pytest.approx(0.5, abs=0.01)

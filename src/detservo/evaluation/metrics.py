@@ -10,7 +10,10 @@ classes, FN = ground truths - TP, avg IoU = sum of TP IoUs / (TP + FP)).
 ``coco`` block: pycocotools' COCOeval (IoU >= t, fall-back to the best unmatched
 ground truth, 100 detections per image, 101-point interpolation, crowd regions
 ignored, classes without ground truth left out of the mean) at 0.5, 0.75 and the
-mean over 0.50:0.05:0.95.
+mean over 0.50:0.05:0.95; and ``coco["by_size"]``: the same AP@0.5 and AP@0.75 over
+ground truths (and detections) of one size, size = sqrt(box area) in pixels of the
+original image, in the bins of ``SIZE_BINS`` (COCO's small / medium / large at 32 and
+96 px, with small split at 16 px into tiny and small).
 
 ``conventions`` (optional): VOC 11-point and Ultralytics-style AP from the same
 matcher with their own rules, to show where the numbers differ.
@@ -39,6 +42,8 @@ from detservo.evaluation.matching import (
 )
 
 THRESHOLDS = (0.5, 0.75)
+SIZE_BINS = {"tiny": (0, 16), "small": (16, 32), "medium": (32, 96), "large": (96, 1e5)}
+"""Box size bins, sqrt(area) in pixels: [lo, hi)."""
 REPORT_SCORE = 0.25
 
 
@@ -156,8 +161,10 @@ def coco_block(split: Split, predictions: Sequence[dict], names: list[str]) -> d
         dt = gt.loadRes([dict(p) for p in predictions]) if predictions else None
     blocks: dict[str, Any] = {k: {"ap": {}, "map": 0.0} for k in ("0.5", "0.75", "0.5:0.95")}
     if dt is None:
-        return blocks
+        return blocks | {"by_size": {}}
     ev = COCOeval(gt, dt, "bbox")
+    ev.params.areaRng = [[0, 1e10]] + [[lo**2, hi**2] for lo, hi in SIZE_BINS.values()]
+    ev.params.areaRngLbl = ["all", *SIZE_BINS]
     with contextlib.redirect_stdout(io.StringIO()):
         ev.evaluate()
         ev.accumulate()
@@ -176,7 +183,26 @@ def coco_block(split: Split, predictions: Sequence[dict], names: list[str]) -> d
             if valid.size:
                 ap[names[cid]] = float(valid.mean())
         blocks[key] = {"ap": ap, "map": float(np.mean(list(ap.values()))) if ap else 0.0}
+    blocks["by_size"] = _by_size(gt, precision, iou_thr, cat_ids)
     return blocks
+
+
+def _by_size(gt, precision: np.ndarray, iou_thr: np.ndarray, cat_ids) -> dict[str, Any]:
+    """Per size bin: ground truths, and COCO mAP@0.5 / @0.75 over the classes present in it."""
+    areas = np.array([a["area"] for a in gt.dataset["annotations"] if not a.get("iscrowd", 0)])
+    out: dict[str, Any] = {}
+    for a, (label, (lo, hi)) in enumerate(SIZE_BINS.items(), start=1):
+        row: dict[str, Any] = {
+            "size_px": [lo, hi],
+            "n_gt": int(((areas >= lo**2) & (areas < hi**2)).sum()),
+        }
+        for key in ("0.5", "0.75"):
+            t = int(np.flatnonzero(np.isclose(iou_thr, float(key)))[0])
+            per_class = [precision[t, :, k, a, -1] for k in range(len(cat_ids))]
+            aps = [float(p[p > -1].mean()) for p in per_class if (p > -1).any()]
+            row[key] = float(np.mean(aps)) if aps else None
+        out[label] = row
+    return out
 
 
 def evaluate(

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from detservo.datasets.canonical import Split
+from detservo.evaluation.metrics import SIZE_BINS
 
 
 def table_rows(models: list[dict[str, Any]], names: list[str]) -> list[tuple[str, list[str]]]:
@@ -47,6 +48,14 @@ def table_rows(models: list[dict[str, Any]], names: list[str]) -> list[tuple[str
         for n in names:
             rows.append((f"COCO AP {n} @{t}", [fmt(m["coco"][t]["ap"].get(n)) for m in models]))
         rows.append((f"COCO mAP @{t}", [fmt(m["coco"][t]["map"]) for m in models]))
+    for label, (lo, hi) in SIZE_BINS.items():
+        span = f"{lo}-{hi} px" if hi < 1e5 else f">= {lo} px"
+        rows.append(
+            (
+                f"COCO mAP @0.5 / @0.75, {label} boxes ({span})",
+                [size_cell(m["coco"].get("by_size", {}).get(label)) for m in models],
+            )
+        )
     if all("conventions" in m for m in models):
         for t in ("0.5", "0.75"):
             for style, label in (("voc11", "VOC 11-point"), ("ultralytics", "Ultralytics")):
@@ -57,6 +66,13 @@ def table_rows(models: list[dict[str, Any]], names: list[str]) -> list[tuple[str
     rows.append(("inferences/s (model alone)", [fmt(m.get("model_ips"), 1) for m in models]))
     rows.append(("threads", [str(m.get("threads")) for m in models]))
     return rows
+
+
+def size_cell(row: dict[str, Any] | None) -> str:
+    """'AP50 / AP75 (n GT)' of one size bin, '-' where the bin has no ground truth."""
+    if not row or row["0.5"] is None:
+        return "-"
+    return f"{row['0.5']:.3f} / {row['0.75']:.3f} ({row['n_gt']} GT)"
 
 
 def convention_notes(
