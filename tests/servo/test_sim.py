@@ -226,3 +226,24 @@ def test_exported_model_drives_the_simulator(exported, tmp_path):
     assert calls and calls[0] == (480, 640, 3) and len(calls) == len(res.trace)
     assert all(np.all(np.abs(c.base_velocity) <= 0.35 + 1e-9) for c in res.trace)
     assert sink.close() is not None and (tmp_path / "v.mp4").stat().st_size > 0
+
+
+def test_open_loop_renders_and_detects_nothing():
+    # the baseline's sensing is LiDAR + depth stage; a camera model in the loop would only
+    # cost time (the bench runs both methods with the same --model)
+    calls, frames = [], []
+
+    def detector(rgb):
+        calls.append(rgb.shape)
+        return []
+
+    start, cfg = (-2.5, 1.5, 0.0), SimConfig(t_max=6.0)
+    kw = {"seed": 4, "method": "open-loop", "cfg": cfg}
+    res = Simulation("pick:C-BS:output", start, detector=detector, **kw).run()
+    # a video sink still gets every frame (rendered, oracle-labelled): same motion
+    sink = Simulation(
+        "pick:C-BS:output", start, frame_sink=lambda rgb, d, o: frames.append(len(d)), **kw
+    ).run()
+    assert calls == [] and all(c.detections == 0 for c in res.trace)
+    assert len(frames) == len(sink.trace) and max(frames) > 0
+    assert [c.pose for c in res.trace] == [c.pose for c in sink.trace]

@@ -415,8 +415,10 @@ class Simulation:
         grasp_checked = False
         t = 0.0
         out = None
+        # the open-loop baseline never looks at the camera: no frame unless a video wants it
+        sees = self.method == "vs" or self.frame_sink is not None
         while t <= cfg.t_max + 1e-9:
-            dets, rgb = self.detect()
+            dets, rgb = self.detect() if sees else ([], None)
             odom, g = self.base.odometry, self.grip.position
             if self.method == "vs":
                 out = ctrl.step(t, odom, g, detections=dets, nav_status=status)
