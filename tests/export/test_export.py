@@ -184,3 +184,23 @@ def test_int8_keeps_box_head_float_and_loads(exported, toy_ds):
     assert card["quantisation"]["calibration"]["images"] == 8
     dets = OnnxModel(q, score_threshold=0.01)(np.zeros((120, 160, 3), np.uint8))
     assert dets.boxes.shape[1] == 4
+
+
+def test_preprocessing_matches_torchvision_resize(exported):
+    # the runtime's preprocessing against torch's bilinear resize (half-pixel centres),
+    # which torchvision's GeneralizedRCNNTransform / SSD transform apply to x / 255
+    import torch
+
+    model = OnnxModel(exported[0], threads=1)
+    rgb = np.random.default_rng(0).integers(0, 256, (480, 640, 3), dtype=np.uint8)
+    ref = torch.nn.functional.interpolate(
+        torch.from_numpy(rgb).permute(2, 0, 1)[None].float() / 255,
+        size=(model.height, model.width),
+        mode="bilinear",
+        align_corners=False,
+    ).numpy()
+    ref = ref if model.graph == "ssd-raw" else ref[0]
+    for frame, colour in ((rgb, "RGB"), (np.ascontiguousarray(rgb[:, :, ::-1]), "BGR")):
+        x = model.preprocess(frame, colour)
+        assert x.shape == ref.shape and x.dtype == np.float32 and x.flags.c_contiguous
+        assert np.abs(x - ref).max() < 1e-5

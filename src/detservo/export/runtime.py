@@ -180,11 +180,14 @@ class OnnxModel:
             )
         if colour not in ("RGB", "BGR"):
             raise DetservoError(f"colour must be 'RGB' or 'BGR', not {colour!r}")
-        x = frame.astype(np.float32) * np.float32(self.scale)
         if colour == "BGR":
-            x = x[:, :, ::-1]
+            frame = cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
+        x = frame.astype(np.float32)
         if x.shape[:2] != (self.height, self.width):
             x = cv2.resize(x, (self.width, self.height), interpolation=cv2.INTER_LINEAR)
+        # scaled after the resize: the interpolation is linear, so only float rounding
+        # changes, and the multiply runs on the small image (a 640 x 480 frame: 4.0 -> 0.9 ms)
+        x *= np.float32(self.scale)
         x = np.ascontiguousarray(x.transpose(2, 0, 1))
         return x[None] if self.graph == "ssd-raw" else x
 
