@@ -7,11 +7,10 @@ weights: none           # given on the command line: --weights runs/ssdlite-rcll
 train: all               # head | head+neck | all
 input_size: 320          # fixed square input of SSDlite 320
 anchor_scales: [0.03, 0.5]  # default boxes 10-230 px at 320 (torchvision: 0.2-0.95, 64 px and up; our objects are 10-20 px)
-epochs: 10               # about 95 min on 2 cores at 7 images/s
+epochs: 10               # 8 epochs took 101 min here (docs/TRAINING.md)
 batch_size: 16
-# AdamW: from random weights it learns far faster than SGD here. Overfitting 64 training
-# images, no augmentation, 10 epochs: train-set mAP@0.5 0.022 with SGD lr 0.04,
-# 0.33 with AdamW 1e-3, 0.55 with AdamW 3e-3 (docs/TRAINING.md).
+# Every other key as in stage 1 (reasons there and in docs/TRAINING.md); the rate is half
+# of stage 1's, the warm-up shorter, validation more frequent.
 optimizer: {name: adamw, lr: 0.0015, weight_decay: 1.0e-4}
 schedule: {kind: cosine, warmup_iters: 100, warmup_factor: 0.001, min_lr_factor: 0.01}
 augment: augment-synth.yaml   # relative to this file

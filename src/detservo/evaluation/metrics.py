@@ -176,30 +176,39 @@ def coco_block(split: Split, predictions: Sequence[dict], names: list[str]) -> d
         ("0.75", np.isclose(iou_thr, 0.75)),
         ("0.5:0.95", np.ones_like(iou_thr, bool)),
     ):
-        ap = {}
-        for k, cid in enumerate(cat_ids):
-            p = precision[sel, :, k, 0, -1]
-            valid = p[p > -1]
-            if valid.size:
-                ap[names[cid]] = float(valid.mean())
+        ap = {
+            names[cid]: v
+            for cid, v in zip(cat_ids, _class_aps(precision, sel, 0), strict=True)
+            if v is not None
+        }
         blocks[key] = {"ap": ap, "map": float(np.mean(list(ap.values()))) if ap else 0.0}
-    blocks["by_size"] = _by_size(gt, precision, iou_thr, cat_ids)
+    blocks["by_size"] = _by_size(gt, precision, iou_thr)
     return blocks
 
 
-def _by_size(gt, precision: np.ndarray, iou_thr: np.ndarray, cat_ids) -> dict[str, Any]:
+def _class_aps(precision: np.ndarray, iou_sel, area: int) -> list[float | None]:
+    """Per class, COCO AP = mean precision over the selected IoU thresholds and the 101
+    recall points of area range ``area``; None for a class without ground truth there."""
+    aps: list[float | None] = []
+    for k in range(precision.shape[2]):
+        p = precision[iou_sel, :, k, area, -1]
+        valid = p[p > -1]
+        aps.append(float(valid.mean()) if valid.size else None)
+    return aps
+
+
+def _by_size(gt, precision: np.ndarray, iou_thr: np.ndarray) -> dict[str, Any]:
     """Per size bin: ground truths, and COCO mAP@0.5 / @0.75 over the classes present in it."""
     areas = np.array([a["area"] for a in gt.dataset["annotations"] if not a.get("iscrowd", 0)])
+    sel = {key: np.isclose(iou_thr, float(key)) for key in ("0.5", "0.75")}
     out: dict[str, Any] = {}
     for a, (label, (lo, hi)) in enumerate(SIZE_BINS.items(), start=1):
         row: dict[str, Any] = {
             "size_px": [lo, hi],
             "n_gt": int(((areas >= lo**2) & (areas < hi**2)).sum()),
         }
-        for key in ("0.5", "0.75"):
-            t = int(np.flatnonzero(np.isclose(iou_thr, float(key)))[0])
-            per_class = [precision[t, :, k, a, -1] for k in range(len(cat_ids))]
-            aps = [float(p[p > -1].mean()) for p in per_class if (p > -1).any()]
+        for key, iou_sel in sel.items():
+            aps = [v for v in _class_aps(precision, iou_sel, a) if v is not None]
             row[key] = float(np.mean(aps)) if aps else None
         out[label] = row
     return out

@@ -53,7 +53,7 @@ def table_rows(models: list[dict[str, Any]], names: list[str]) -> list[tuple[str
         rows.append(
             (
                 f"COCO mAP @0.5 / @0.75, {label} boxes ({span})",
-                [size_cell(m["coco"].get("by_size", {}).get(label)) for m in models],
+                [size_cell(m["coco"]["by_size"].get(label)) for m in models],
             )
         )
     if all("conventions" in m for m in models):
