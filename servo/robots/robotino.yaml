@@ -12,7 +12,7 @@ camera:                       # section 4
   cx: 312.16                  # px
   cy: 235.06                  # px
   rate_hz: 30.0               # 1/s, colour stream
-  dist: [0.0, 0.0, 0.0, 0.0, 0.0]          # k1 k2 p1 p2 k3; paper era: no distortion model
+  dist: [0.0, 0.0, 0.0, 0.0, 0.0]          # k1 k2 p1 p2 k3 (OpenCV order) of the frames; paper era: no distortion model
   camera_from_carriage: [0.07, -0.004, 0.0375]  # m, base axes (x fwd, y left, z up)
 
 base:                         # section 8 (paper Section 3.2, skill motor_move)

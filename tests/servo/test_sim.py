@@ -4,6 +4,7 @@ poses, binomial statistics."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -247,3 +248,47 @@ def test_open_loop_renders_and_detects_nothing():
     assert calls == [] and all(c.detections == 0 for c in res.trace)
     assert len(frames) == len(sink.trace) and max(frames) > 0
     assert [c.pose for c in res.trace] == [c.pose for c in sink.trace]
+
+
+def _distorted_robot(dist=(-0.2, 0.05, 0.0, 0.0, 0.0)):
+    from detservo.servo.robot import load_robot
+
+    robot = load_robot()
+    return dataclasses.replace(robot, camera=dataclasses.replace(robot.camera, dist=dist))
+
+
+def test_distorted_camera_oracle_matches_rendered_labels():
+    """With lens distortion the analytic oracle (distorts its outline points) and the
+    renderer (draws a distorted canvas) still give the same boxes."""
+    robot = _distorted_robot()
+    sim = Simulation("pick:C-BS:output", (-3.0, 1.475, 0.0), robot=robot, seed=3)
+    cam = robot.camera
+    # the camera moved sideways and up (optical frame): the workpiece at the
+    # centre and towards the corners, where the lens bends most
+    for shift in ((0.0, 0.0), (0.18, -0.1), (-0.18, -0.1)):
+        T = _search_view(sim) @ np.array(
+            [[1, 0, 0, shift[0]], [0, 1, 0, shift[1]], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float
+        )
+        res = render(
+            sim.world,
+            Camera(cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, cam.dist, T),
+        )
+        rendered = {lab.instance: lab.box for lab in compute_labels(res, sim.world)}
+        analytic = {inst: box for inst, _, box in sim.oracle.true_boxes(T)}
+        pinhole = OracleDetector(sim.world, cam.K, (cam.width, cam.height)).true_boxes(T)
+        assert sim.wp.instance in analytic and sim.wp.instance in rendered
+        np.testing.assert_allclose(analytic[sim.wp.instance], rendered[sim.wp.instance], atol=1.5)
+        if shift[0]:
+            bent = {inst: box for inst, _, box in pinhole}[sim.wp.instance]
+            assert np.abs(bent - rendered[sim.wp.instance]).max() > 3.0  # distortion matters
+
+
+def test_clean_pick_and_put_with_a_distorted_camera():
+    """The whole loop through a barrel-distorting lens. The final approach centres the
+    object, where the lens bends least, so ignoring the distortion still grasps, but
+    worse: measured 0.09 / 0.003 mm with the lens model against 0.59 / 1.6 mm without."""
+    robot = _distorted_robot()
+    for task in ("pick:C-BS:output", "put:C-RS1:slide"):
+        res = Simulation(task, (-2.5, 1.5, 0.0), robot=robot, seed=5).run()
+        assert res.success, res.outcome
+        assert res.grasp_error_m < 0.0003

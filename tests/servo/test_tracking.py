@@ -5,13 +5,14 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import cv2
 import numpy as np
 import pytest
 
 from detservo.errors import DetservoError
 from detservo.servo.kinematics import T_odom_camera
 from detservo.servo.robot import load_robot
-from detservo.servo.tracking import MovingAverage, ObjectTracker
+from detservo.servo.tracking import Detection, MovingAverage, ObjectTracker
 
 from .servo_loop import cylinder_world, face_world, project_box
 
@@ -131,3 +132,25 @@ def test_gate_on_expected_cannot_be_locked_out_by_wild_measurements():
             tr.update([(box_for(p), 0, 0.9)], T)
         results[gate_on] = tr.update([(box_for(truth), 0, 0.9)], T).accepted
     assert results == {"expected": True, "estimate": False}
+
+
+def test_lens_distortion_is_undone_before_triangulating():
+    """A workpiece near the image corner seen through a barrel-distorting lens (box from
+    cv2.projectPoints with the distortion): the tracker given the camera's ``dist``
+    recovers the bottom centre; one that assumes a pinhole image is centimetres off."""
+    dist = (-0.25, 0.08, 0.0, 0.0, 0.0)
+    truth = np.array([0.42, 0.21, 0.84])  # left of and below the optical axis
+    T_cam_odom = np.linalg.inv(T)
+    P = (T_cam_odom @ np.c_[cylinder_world(truth), np.ones(720)].T).T[:, :3]
+    uv, _ = cv2.projectPoints(P.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, np.array(dist))
+    uv = uv.reshape(-1, 2)
+    box = (uv[:, 0].min(), uv[:, 1].min(), uv[:, 0].max(), uv[:, 1].max())
+    assert box[0] < 120 and box[3] > 360  # far from the centre, where the lens bends most
+    cfg = dataclasses.replace(ROBOT.tracking, method="exact")
+    errors = {}
+    for name, d in (("with dist", dist), ("pinhole", (0.0,) * 5)):
+        tr = ObjectTracker(cfg, K, 0, 0.04, 0.025, dist=d)
+        tr.start(truth)
+        errors[name] = np.linalg.norm(tr.measure(Detection(box, 0, 0.9), T) - truth)
+    assert errors["with dist"] < 2e-4, errors  # measured 0.03 mm
+    assert errors["pinhole"] > 0.02, errors

@@ -191,6 +191,54 @@ def distort_normalised(x: np.ndarray, y: np.ndarray, dist) -> tuple[np.ndarray, 
     return xd, yd
 
 
+def undistort_box(box, K, dist, samples: int = 17) -> np.ndarray:
+    """A box (xyxy px) detected in a distorted image -> the object's box in the ideal
+    pinhole image with the same ``K`` (what
+    :func:`~detservo.geometry.triangulate.triangulate` assumes).
+
+    Distortion bends the object's outline, and the detected box touches it at unknown
+    points of its edges. Each edge is sampled at ``samples`` points, every point is
+    undistorted (the inverse of the module's model, iterated by ``cv2.undistortPoints``)
+    and re-projected with ``K`` (``u' = fx x + cx``, ``v' = fy y + cy``); the ideal box is
+    the innermost of each edge's points:
+
+        u1' = max u'(left edge),  u2' = min u'(right edge),
+        v1' = max v'(top edge),   v2' = min v'(bottom edge).
+
+    Why innermost: the object's outline lies inside the detected box, and the
+    distortion maps u (v) monotonically along each edge's normal, so an outline
+    straight in the ideal image (a level camera's view of a vertical edge) lies at or
+    inside every undistorted edge point and touches the innermost one. Exact for
+    straight silhouette edges; for a curved one (a cylinder's bottom ellipse) an
+    approximation, which :func:`~detservo.geometry.triangulate.triangulate` corrects
+    with the object model (``tests/geometry/test_undistort_box.py`` measures both).
+    """
+    b = np.asarray(box, dtype=np.float64).reshape(4)
+    if not any(float(d) != 0.0 for d in dist):
+        return b.copy()
+    u1, v1, u2, v2 = b
+    t = np.linspace(0.0, 1.0, samples)
+    us, vs = u1 + (u2 - u1) * t, v1 + (v2 - v1) * t
+    n = samples
+    edges = np.concatenate(
+        [
+            np.c_[np.full(n, u1), vs],  # left
+            np.c_[np.full(n, u2), vs],  # right
+            np.c_[us, np.full(n, v1)],  # top
+            np.c_[us, np.full(n, v2)],  # bottom
+        ]
+    )
+    K = np.asarray(K, dtype=np.float64)
+    q = cv2.undistortPoints(
+        edges.reshape(-1, 1, 2),
+        K,
+        np.asarray(dist, dtype=np.float64),
+        P=K,
+        criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12),
+    ).reshape(4, n, 2)
+    return np.array([q[0, :, 0].max(), q[2, :, 1].max(), q[1, :, 0].min(), q[3, :, 1].min()])
+
+
 def paper_camera(T_world_camera: np.ndarray | None = None) -> Camera:
     """The paper-era gripper camera (640 x 480, fx = fy = 618.43, no distortion)."""
     return Camera(T_world_camera=np.eye(4) if T_world_camera is None else T_world_camera)

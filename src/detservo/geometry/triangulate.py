@@ -88,6 +88,21 @@ edge touches the nearest bottom corner when below the camera (the farthest when 
 result is the centre of the bottom face, ``F + (depth/2) n`` (the front edge's middle for a
 flat face). The "paper" method models the front as a flat segment and adds the same
 ``(depth/2) n``.
+
+Lens distortion
+---------------
+Everything above assumes the pinhole image. A box from a distorted image (``dist`` =
+(k1, k2, p1, p2, k3) not zero) is first mapped to the pinhole image by
+:func:`~detservo.geometry.camera.undistort_box`, ``b0 = U(b)``, exact for straight
+silhouette edges. For the curved ones (a cylinder's rings) the rule's error at the
+object's estimated pose is then removed: with ``p_k`` the position from ``b_k``, ``O(p)``
+the object's outline at ``p`` (the rings or the face box above), ``B(.)`` the pinhole box
+of points and ``B_d(.)`` their box through the lens,
+
+    b_{k+1} = b0 + B(O(p_k)) - U(B_d(O(p_k))),       b_0 = b0,
+
+two rounds; the correction depends on ``p`` only through where the object sits in the
+view, so it settles at once.
 """
 
 from __future__ import annotations
@@ -98,6 +113,7 @@ from typing import Literal
 import numpy as np
 
 from detservo.errors import DetservoError
+from detservo.geometry.camera import distort_normalised, undistort_box
 
 Method = Literal["paper", "exact"]
 Shape = Literal["cylinder", "face"]
@@ -114,6 +130,7 @@ def triangulate(
     shape: Shape | None = None,
     use_top_edge: bool = True,
     depth: float = 0.0,
+    dist=None,
 ) -> np.ndarray:
     """Bottom-centre ``(x, y, z)`` of an object in the camera optical frame, metres.
 
@@ -122,12 +139,14 @@ def triangulate(
     needed by "exact" when ``use_top_edge``); ``alpha``: see the module docstring,
     default the ray bearing; ``shape``: "cylinder" (default when ``alpha`` is None) or
     "face" (default when ``alpha`` is given); ``depth``: a face's box depth behind its
-    front (m, 0 for a flat face). Raises :class:`DetservoError` for a box
+    front (m, 0 for a flat face); ``dist``: the lens distortion (k1, k2, p1, p2, k3) of
+    the image the box comes from (None or zeros: a pinhole image; see "Lens
+    distortion" above). Raises :class:`DetservoError` for a box
     that is not finite or has no width, bad intrinsics or sizes, or a solution that
     is not in front of the camera.
     """
     u1, v1, u2, v2 = _check_box(box_xyxy)
-    fx, fy, cx, cy = _check_K(K)
+    _check_K(K)
     if not (isinstance(width, (int, float)) and math.isfinite(width) and width > 0):
         raise DetservoError(f"object width must be a positive number of metres, got {width!r}")
     if method not in ("paper", "exact"):
@@ -146,6 +165,26 @@ def triangulate(
     ):
         raise DetservoError(f"object height must be a positive number of metres, got {height!r}")
 
+    if dist is not None and len(dist) != 5:
+        raise DetservoError(f"dist needs 5 values [k1, k2, p1, p2, k3], got {len(dist)}")
+    args = (K, width, height, method, alpha, shape, use_top_edge, depth)
+    if dist is None or not any(float(d) != 0.0 for d in dist):
+        return _pinhole(np.array([u1, v1, u2, v2]), *args)
+    K = np.asarray(K, dtype=np.float64)
+    b0 = undistort_box((u1, v1, u2, v2), K, dist)
+    b = b0
+    for _ in range(2):
+        p = _pinhole(b, *args)
+        a = alpha if alpha is not None else math.atan((0.5 * (b[0] + b[2]) - K[0, 2]) / K[0, 0])
+        outline = _outline(p, width, height, a, shape, depth)
+        b = b0 + _box(outline, K) - undistort_box(_box(outline, K, dist), K, dist)
+    return _pinhole(b, *args)
+
+
+def _pinhole(box, K, width, height, method, alpha, shape, use_top_edge, depth) -> np.ndarray:
+    """The module's equations on a (validated) box of the pinhole image."""
+    u1, v1, u2, v2 = (float(v) for v in box)
+    fx, fy, cx, cy = _check_K(K)
     dx_l, dx_r = (u1 - cx) / fx, (u2 - cx) / fx
     dy_t, dy_b = (v1 - cy) / fy, (v2 - cy) / fy
     if alpha is None:
@@ -162,6 +201,38 @@ def triangulate(
     if not (np.all(np.isfinite(p)) and p[2] > 0):
         raise DetservoError(f"box {[u1, v1, u2, v2]} gives no position in front of the camera")
     return p
+
+
+def _outline(p, width, height, alpha, shape, depth, n_ring: int = 72) -> np.ndarray:
+    """Outline points (N, 3), optical frame, of the object whose bottom centre is ``p``:
+    a cylinder's two rings, or a face box's 8 corners at yaw ``alpha`` (module doc)."""
+    x, y_b, z = (float(v) for v in p)
+    h = float(height) if height else 0.0
+    if shape == "cylinder":
+        phi = np.linspace(0.0, 2.0 * math.pi, n_ring, endpoint=False)
+        r = 0.5 * width
+        ring = np.c_[x + r * np.cos(phi), np.full(n_ring, y_b), z + r * np.sin(phi)]
+        return np.vstack([ring, ring - np.array([0.0, h, 0.0])])
+    c, s = math.cos(alpha), math.sin(alpha)
+    e, n = np.array([c, 0.0, -s]), np.array([s, 0.0, c])
+    F = np.array([x, y_b, z]) - 0.5 * depth * n
+    pts = [
+        F + sw * 0.5 * width * e + dd * n - np.array([0.0, up, 0.0])
+        for sw in (-1.0, 1.0)
+        for dd in (0.0, depth)
+        for up in (0.0, h)
+    ]
+    return np.array(pts)
+
+
+def _box(points_cam, K, dist=None) -> np.ndarray:
+    """Box (xyxy px) of optical-frame points, through the lens when ``dist`` is given."""
+    P = np.asarray(points_cam, dtype=np.float64)
+    xn, yn = P[:, 0] / P[:, 2], P[:, 1] / P[:, 2]
+    if dist is not None:
+        xn, yn = distort_normalised(xn, yn, dist)
+    u, v = K[0, 0] * xn + K[0, 2], K[1, 1] * yn + K[1, 2]
+    return np.array([u.min(), v.min(), u.max(), v.max()])
 
 
 def face_alpha(camera_yaw: float, face_normal_yaw: float) -> float:

@@ -166,7 +166,8 @@ class VisualServo:
             np.zeros(3) if face is None else np.array([0.0, 0.0, h]) - 0.5 * depth * n
         )
         self.expected = support - self._to_support
-        self.tracker = ObjectTracker(tc, self.robot.camera.K, cid, w, h, face, depth)
+        cam = self.robot.camera
+        self.tracker = ObjectTracker(tc, cam.K, cid, w, h, face, depth, cam.dist)
         self.tracker.start(self.expected)
         self.search_goal = search_pose(self.task, m, self.geometry, self.robot.targets)
         self.seq = TaskSequencer(self.robot.sequencing, self.task.action, t)

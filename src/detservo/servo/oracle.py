@@ -8,8 +8,8 @@ label, slide front) of a :class:`~detservo.scene.World`:
   (a workpiece: two rings of its cylinder, radius ``size[0]/2``, height ``size[2]``; a
   conveyor label: the 8 corners of its box; the slide: the 4 corners of its front face,
   since its walls hide the sides), moved into the camera frame
-  ``p_cam = T_world_camera^-1 p_world`` and projected ``u = K p_cam / z``; the box is the
-  points' extent. A face label counts only when the camera is on its outer side (the
+  ``p_cam = T_world_camera^-1 p_world`` and projected ``u = K p_cam / z`` (through the
+  camera's lens distortion first when ``dist`` is not zero); the box is the points' extent. A face label counts only when the camera is on its outer side (the
   ``facing`` test of :mod:`detservo.scene.labels`). Occlusion between objects is *not*
   modelled (in the RCLL approach views nothing stands between camera and target);
 - ``rendered``: the boxes of :func:`detservo.scene.compute_labels` on a rendered
@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from detservo.geometry.camera import distort_normalised
 from detservo.scene.world import LABEL_CLASSES, World
 
 
@@ -80,14 +81,22 @@ def outline_points(kind: str, T_world_object: np.ndarray, size, n_ring: int = 72
     return (T[:3, :3] @ local.T).T + T[:3, 3]
 
 
-def project_box(points_world, T_world_camera, K, size, T_camera_world=None) -> np.ndarray | None:
-    """Box (xyxy px) of the points seen by a pinhole camera, or None (behind, cut, off)."""
+def project_box(
+    points_world, T_world_camera, K, size, T_camera_world=None, dist=None
+) -> np.ndarray | None:
+    """Box (xyxy px) of the points seen by the camera, or None (behind, cut, off).
+
+    ``dist`` (k1, k2, p1, p2, k3) distorts the normalised coordinates first
+    (:func:`~detservo.geometry.camera.distort_normalised`); None or zeros: pinhole."""
     T_cw = rigid_inverse(T_world_camera) if T_camera_world is None else T_camera_world
     P = np.asarray(points_world) @ T_cw[:3, :3].T + T_cw[:3, 3]
     if np.any(P[:, 2] <= 0.02):
         return None
-    u = K[0, 0] * P[:, 0] / P[:, 2] + K[0, 2]
-    v = K[1, 1] * P[:, 1] / P[:, 2] + K[1, 2]
+    x, y = P[:, 0] / P[:, 2], P[:, 1] / P[:, 2]
+    if dist is not None and any(d != 0.0 for d in dist):
+        x, y = distort_normalised(x, y, dist)
+    u = K[0, 0] * x + K[0, 2]
+    v = K[1, 1] * y + K[1, 2]
     box = np.array([u.min(), v.min(), u.max(), v.max()])
     W, H = size
     if box[0] < 0 or box[1] < 0 or box[2] > W - 1 or box[3] > H - 1:
@@ -108,14 +117,24 @@ class OracleDetector:
     """Ground-truth detections of ``world`` with the noise of ``cfg`` (seeded).
 
     ``hidden``: instance ids that get no box (e.g. the workpiece held in the gripper).
+    ``dist``: the camera's distortion (k1, k2, p1, p2, k3); boxes are in the distorted image.
     Call :meth:`analytic` with a camera pose, or :meth:`from_render` with a render result.
     Returns ``[(box_xyxy, class_id, score), ...]``, class ids in
     :data:`~detservo.scene.world.LABEL_CLASSES` order.
     """
 
-    def __init__(self, world: World, K, size, cfg: OracleConfig | None = None, seed: int = 0):
+    def __init__(
+        self,
+        world: World,
+        K,
+        size,
+        cfg: OracleConfig | None = None,
+        seed: int = 0,
+        dist=(0.0, 0.0, 0.0, 0.0, 0.0),
+    ):
         self.world = world
         self.K = np.asarray(K, dtype=np.float64)
+        self.dist = tuple(float(d) for d in dist)
         self.size = (int(size[0]), int(size[1]))
         self.cfg = cfg or OracleConfig()
         self.rng = np.random.default_rng(seed)
@@ -149,7 +168,7 @@ class OracleDetector:
                 continue
             if float(T_cw[2, :3] @ centre + T_cw[2, 3]) <= 0.0:  # centre behind the camera
                 continue
-            box = project_box(pts, T_world_camera, self.K, self.size, T_cw)
+            box = project_box(pts, T_world_camera, self.K, self.size, T_cw, self.dist)
             if box is None or min(box[2] - box[0], box[3] - box[1]) < self.cfg.min_size_px:
                 continue
             out.append((inst, cid, box))

@@ -31,9 +31,10 @@ def _positive(name: str, *values: float) -> None:
 
 @dataclass(frozen=True)
 class CameraConfig:
-    """Eye-in-hand camera: pinhole intrinsics (pixels), image size, frame rate (1/s), and
-    where it sits: the camera rides on the gripper's x/y carriages (not on z), level,
-    looking along the base's +x axis."""
+    """Eye-in-hand camera: pinhole intrinsics (pixels), image size, frame rate (1/s), lens
+    distortion ``dist`` = (k1, k2, p1, p2, k3) of the frames (OpenCV order, see
+    :mod:`detservo.geometry.camera`), and where it sits: the camera rides on the gripper's
+    x/y carriages (not on z), level, looking along the base's +x axis."""
 
     width: int
     height: int

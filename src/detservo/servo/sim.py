@@ -224,7 +224,7 @@ class Simulation:
         self._place_workpieces()
         cam = self.robot.camera
         self.oracle = OracleDetector(
-            self.world, cam.K, (cam.width, cam.height), self.cfg.oracle, seed=ss[1]
+            self.world, cam.K, (cam.width, cam.height), self.cfg.oracle, seed=ss[1], dist=cam.dist
         )
         self.base = OmniBase(
             self.robot.base.drive,
@@ -288,7 +288,9 @@ class Simulation:
         from detservo.scene.render import render
 
         cam = self.robot.camera
-        camera = Camera(cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, T_world_camera=T)
+        camera = Camera(
+            cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, cam.dist, T_world_camera=T
+        )
         res = render(self.world, camera)
         if self.model is not None:
             return list(self.model(res.rgb)), res.rgb

@@ -2,8 +2,9 @@
 
 1. Seed: when tracking starts, the expected position (from the known machine pose,
    :mod:`detservo.servo.targets`) fills the filter's history.
-2. Measure: every box of the wanted class is triangulated (camera frame) and mapped
-   to the odometry frame, ``p_odom = T_odom_camera p_camera``.
+2. Measure: every box of the wanted class is triangulated (camera frame; through the
+   lens model when the camera has distortion) and mapped to the odometry frame,
+   ``p_odom = T_odom_camera p_camera``.
 3. Associate: the measurement nearest (Euclidean, 3D) to the gate centre is taken, and
    only if it lies within the gate (0.4 m). The centre is the expected position
    (``gate_on="expected"``, as the reference filter does: a few wild far-range
@@ -93,6 +94,7 @@ class ObjectTracker:
     ``face_normal_yaw`` (rad, odom frame, pointing into the face) makes it a face
     (conveyor, slide) whose alpha is the camera-face relative yaw, with its label box
     ``face_depth`` deep; None makes it a yaw-symmetric workpiece (alpha = ray bearing).
+    ``K`` and ``dist`` (k1, k2, p1, p2, k3) are the camera's intrinsics and distortion.
     The tracked point is what triangulation returns: the bottom centre of the object.
     """
 
@@ -105,9 +107,11 @@ class ObjectTracker:
         height: float,
         face_normal_yaw: float | None = None,
         face_depth: float = 0.0,
+        dist=(0.0, 0.0, 0.0, 0.0, 0.0),
     ):
         self.cfg = cfg
         self.K = np.asarray(K, dtype=np.float64)
+        self.dist = tuple(float(d) for d in dist)
         self.class_id = class_id
         self.width = width
         self.height = height
@@ -155,6 +159,7 @@ class ObjectTracker:
             shape=shape,
             use_top_edge=shape == "cylinder",
             depth=0.0 if shape == "cylinder" else self.face_depth,
+            dist=self.dist,
         )
         return (T_odom_camera @ np.append(p_cam, 1.0))[:3]
 
