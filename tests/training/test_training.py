@@ -223,6 +223,26 @@ def test_anchor_scales_set_the_default_box_sizes_and_keep_the_head():
         build_model(SSD, 3, 320, anchor_scales=(0.5, 0.1))
 
 
+def test_ssdlite_at_another_square_input():
+    """SSDlite at 512 x 512: the transform stretches to 512, the feature maps are 32, 16,
+    8, 4, 2, 1 cells (6 default boxes each: 8190), the smallest default box is
+    0.03 * 512 px, and the weights keep the 320 model's shapes (so they load)."""
+    at_320 = build_model(SSD, 3, 320, anchor_scales=(0.03, 0.5))
+    at_512 = build_model(SSD, 3, 512, anchor_scales=(0.03, 0.5))
+    assert at_512.transform.fixed_size == (512, 512)
+    sides = _anchor_sides(at_512, 512)
+    assert len(sides) == 6 * (32**2 + 16**2 + 8**2 + 4**2 + 2**2 + 1)
+    assert len(_anchor_sides(at_320)) == 6 * (20**2 + 10**2 + 5**2 + 3**2 + 2**2 + 1)
+    assert sides.min().item() == pytest.approx(0.03 * 512, abs=1e-3)
+    at_512.load_state_dict(at_320.state_dict())
+    frame = torch.rand(3, 480, 640)
+    with torch.no_grad():
+        images, _ = at_512.transform([frame])
+    assert tuple(images.tensors.shape[-2:]) == (512, 512)
+    with pytest.raises(DetservoError, match="input_size >= 64"):
+        build_model(SSD, 3, 32)
+
+
 def test_anchor_scales_travel_with_the_checkpoint(tiny, tmp_path):
     from detservo.export.torch_model import load_torch_model
 

@@ -23,6 +23,7 @@ import torch
 import torchvision
 from torchvision.models import detection
 from torchvision.models.detection.anchor_utils import DefaultBoxGenerator
+from torchvision.models.detection.transform import GeneralizedRCNNTransform
 
 from detservo.errors import DetservoError
 
@@ -35,10 +36,16 @@ def available_models() -> list[str]:
     ]
 
 
+MIN_SSDLITE_INPUT = 64
+"""Smallest square input for SSDlite: its sixth feature map is input / 64 px wide."""
+
+
 def _builder_kwargs(name: str, input_size: int) -> dict:
     if name.startswith("ssdlite320"):
-        if input_size != 320:
-            raise DetservoError(f"{name} has a fixed 320 x 320 input; set input_size: 320")
+        if input_size < MIN_SSDLITE_INPUT:
+            raise DetservoError(
+                f"{name} needs input_size >= {MIN_SSDLITE_INPUT} (square), got {input_size}"
+            )
         return {}
     if name.startswith("ssd300"):
         if input_size != 300:
@@ -75,6 +82,8 @@ def build_model(
         num_classes=num_classes + 1,
         **_builder_kwargs(name, input_size),
     )
+    if name.startswith("ssdlite320") and input_size != 320:
+        _set_fixed_input(model, input_size)
     if anchor_scales is not None:
         generator = getattr(model, "anchor_generator", None)
         if not isinstance(generator, DefaultBoxGenerator):
@@ -88,6 +97,20 @@ def build_model(
             generator.aspect_ratios, min_ratio=low, max_ratio=high, clip=generator.clip
         )
     return model
+
+
+def _set_fixed_input(model: torch.nn.Module, size: int) -> None:
+    """Run an SSD at a ``size`` x ``size`` input instead of its builder's fixed one.
+
+    torchvision hard-codes 320 x 320 in ``ssdlite320_mobilenet_v3_large``; only the
+    transform knows it. The network is fully convolutional and the default boxes are
+    laid out per feature map (relative to the input), so the weights' shapes do not
+    change: a 320 model's weights load into a 512 one. Feature maps at input 512: 32,
+    16, 8, 4, 2, 1 cells (320: 20, 10, 5, 3, 2, 1)."""
+    t = model.transform
+    model.transform = GeneralizedRCNNTransform(
+        size, size, t.image_mean, t.image_std, size_divisible=1, fixed_size=(size, size)
+    )
 
 
 def set_inference_limits(
