@@ -39,5 +39,9 @@ def test_invalid_values_are_refused():
     data["gripper"]["home"] = [0.5, 0.0, 0.0]
     with pytest.raises(ConfigError, match="home"):
         load_robot(data)
+    data = to_dict(load_robot())
+    data["camera"]["rate_hz"] = 10.0  # a frame every 0.1 s, the servo every 0.066 s
+    with pytest.raises(ConfigError, match="frame period"):
+        load_robot(data)
     with pytest.raises(ConfigError, match="no shipped robot"):
         load_robot("nosuchrobot")

@@ -267,6 +267,16 @@ class RobotConfig:
     sequencing: SequencingConfig
     notes: dict[str, str] = field(default_factory=dict)
 
+    def __post_init__(self):
+        # one servo cycle per new frame at most: a cycle shorter than the frame period
+        # would feed the tracker the same frame (and measurement) twice
+        frame_period = 1.0 / self.camera.rate_hz
+        if self.base.control_period_s < frame_period * (1.0 - 1e-9):
+            raise ValueError(
+                f"base.control_period_s {self.base.control_period_s} s is shorter than the "
+                f"camera's frame period 1/camera.rate_hz = {frame_period:.4f} s"
+            )
+
 
 #: Where the shipped robot files live in a source checkout.
 ROBOTS_DIR = Path(__file__).resolve().parents[3] / "servo" / "robots"
