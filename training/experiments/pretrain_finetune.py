@@ -20,6 +20,10 @@ IoU 0.5 and 0.75). Results: ``OUT/results.json`` and ``OUT/results.md``.
     python training/experiments/pretrain_finetune.py --out runs/pretrain-finetune \
         --base runs/ssdlite-rcll/weights/best.pt --shift-images 1000 --sizes 50 200 \
         --budget 1600
+    # a stronger base and a fine-tuning rate a tenth of the from-scratch one:
+    python training/experiments/pretrain_finetune.py --out runs/pretrain-finetune-2 \
+        --base runs/ssdlite-rcll-stage2-full/weights/best.pt --shift-images 1000 \
+        --sizes 50 200 --budget 1200 --arms head all --lr 0.0003
 """
 
 from __future__ import annotations
@@ -89,6 +93,12 @@ def main() -> None:
         "--budget", type=int, default=960, help="training images seen per small-data run"
     )
     ap.add_argument("--batch-size", type=int, default=8)
+    ap.add_argument(
+        "--lr",
+        type=float,
+        default=None,
+        help="AdamW rate of the small-data runs (default: the fast tier's, 0.003)",
+    )
     args = ap.parse_args()
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -148,6 +158,10 @@ def main() -> None:
                     "epochs": epochs,
                     "batch_size": args.batch_size,
                     "schedule": {"kind": "cosine", "warmup_iters": 10},
+                    "optimizer": {
+                        **to_dict(recipe.optimizer),
+                        "lr": args.lr or recipe.optimizer.lr,
+                    },
                     "patience": 10**6,
                     "val_every": epochs,
                 },
