@@ -177,6 +177,8 @@ def triangulate(
         p = _pinhole(b, *args)
         a = alpha if alpha is not None else math.atan((0.5 * (b[0] + b[2]) - K[0, 2]) / K[0, 0])
         outline = _outline(p, width, height, a, shape, depth)
+        if outline[:, 2].min() <= 0.01:  # touching the lens: no outline to correct with
+            break
         b = b0 + _box(outline, K) - undistort_box(_box(outline, K, dist), K, dist)
     return _pinhole(b, *args)
 
