@@ -146,7 +146,7 @@ def triangulate(
     is not in front of the camera.
     """
     u1, v1, u2, v2 = _check_box(box_xyxy)
-    _check_K(K)
+    intrinsics = _check_K(K)
     if not (isinstance(width, (int, float)) and math.isfinite(width) and width > 0):
         raise DetservoError(f"object width must be a positive number of metres, got {width!r}")
     if method not in ("paper", "exact"):
@@ -167,9 +167,9 @@ def triangulate(
 
     if dist is not None and len(dist) != 5:
         raise DetservoError(f"dist needs 5 values [k1, k2, p1, p2, k3], got {len(dist)}")
-    args = (K, width, height, method, alpha, shape, use_top_edge, depth)
-    if dist is None or not any(float(d) != 0.0 for d in dist):
-        return _pinhole(np.array([u1, v1, u2, v2]), *args)
+    args = (intrinsics, width, height, method, alpha, shape, use_top_edge, depth)
+    if dist is None or not any(d != 0.0 for d in dist):
+        return _pinhole((u1, v1, u2, v2), *args)
     K = np.asarray(K, dtype=np.float64)
     b0 = undistort_box((u1, v1, u2, v2), K, dist)
     b = b0
@@ -183,10 +183,11 @@ def triangulate(
     return _pinhole(b, *args)
 
 
-def _pinhole(box, K, width, height, method, alpha, shape, use_top_edge, depth) -> np.ndarray:
-    """The module's equations on a (validated) box of the pinhole image."""
+def _pinhole(box, intrinsics, width, height, method, alpha, shape, use_top_edge, depth):
+    """The module's equations on a (validated) box of the pinhole image; ``intrinsics``
+    = (fx, fy, cx, cy)."""
     u1, v1, u2, v2 = (float(v) for v in box)
-    fx, fy, cx, cy = _check_K(K)
+    fx, fy, cx, cy = intrinsics
     dx_l, dx_r = (u1 - cx) / fx, (u2 - cx) / fx
     dy_t, dy_b = (v1 - cy) / fy, (v2 - cy) / fy
     if alpha is None:
