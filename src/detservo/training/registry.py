@@ -37,7 +37,8 @@ def available_models() -> list[str]:
 
 
 MIN_SSDLITE_INPUT = 64
-"""Smallest square input for SSDlite: its sixth feature map is input / 64 px wide."""
+"""Smallest square input for SSDlite: its first detection map is input / 16 cells wide
+(4 at 64 px; from the third map on, every map is 1 x 1 there)."""
 
 
 def _builder_kwargs(name: str, input_size: int) -> dict:
