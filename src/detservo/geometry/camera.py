@@ -71,7 +71,7 @@ class Camera:
 
     @property
     def has_distortion(self) -> bool:
-        return any(d != 0.0 for d in self.dist)
+        return is_distorted(self.dist)
 
     @property
     def T_camera_world(self) -> np.ndarray:
@@ -95,12 +95,7 @@ class Camera:
 
     def project_camera_points(self, points_cam) -> np.ndarray:
         """(N, 3) optical-frame points with Z > 0 -> (N, 2) pixels (module equations)."""
-        P = np.asarray(points_cam, dtype=float).reshape(-1, 3)
-        x = P[:, 0] / P[:, 2]
-        y = P[:, 1] / P[:, 2]
-        if self.has_distortion:
-            x, y = distort_normalised(x, y, self.dist)
-        return np.stack([self.fx * x + self.cx, self.fy * y + self.cy], axis=1)
+        return project_points(points_cam, self.K, self.dist)
 
     def project(self, points_world) -> tuple[np.ndarray, np.ndarray]:
         """(N, 3) world points -> ((N, 2) pixels, (N,) depth Z in metres).
@@ -126,7 +121,7 @@ class Camera:
             uv.reshape(-1, 1, 2),
             self.K,
             np.asarray(self.dist),
-            criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12),
+            criteria=UNDISTORT_CRITERIA,
         )
         return pts.reshape(-1, 2)
 
@@ -181,6 +176,25 @@ class Camera:
             raise DetservoError(f"malformed camera record: {exc}") from None
 
 
+UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
+"""Iteration limits of ``cv2.undistortPoints`` (the inverse of the distortion model)."""
+
+
+def is_distorted(dist) -> bool:
+    """True unless ``dist`` is None or all zeros (a pinhole image)."""
+    return dist is not None and any(float(d) != 0.0 for d in dist)
+
+
+def project_points(points_cam, K, dist=None) -> np.ndarray:
+    """(N, 3) optical-frame points with Z > 0 -> (N, 2) pixels: the module's equations,
+    through the lens when ``dist`` is distorted (:func:`is_distorted`)."""
+    P = np.asarray(points_cam, dtype=np.float64).reshape(-1, 3)
+    x, y = P[:, 0] / P[:, 2], P[:, 1] / P[:, 2]
+    if is_distorted(dist):
+        x, y = distort_normalised(x, y, dist)
+    return np.stack([K[0][0] * x + K[0][2], K[1][1] * y + K[1][2]], axis=1)
+
+
 def distort_normalised(x: np.ndarray, y: np.ndarray, dist) -> tuple[np.ndarray, np.ndarray]:
     """Apply the Brown-Conrady model (module doc) to normalised coordinates."""
     k1, k2, p1, p2, k3 = dist
@@ -214,7 +228,7 @@ def undistort_box(box, K, dist, samples: int = 17) -> np.ndarray:
     with the object model (``tests/geometry/test_undistort_box.py`` measures both).
     """
     b = np.asarray(box, dtype=np.float64).reshape(4)
-    if not any(float(d) != 0.0 for d in dist):
+    if not is_distorted(dist):
         return b.copy()
     u1, v1, u2, v2 = b
     t = np.linspace(0.0, 1.0, samples)
@@ -234,7 +248,7 @@ def undistort_box(box, K, dist, samples: int = 17) -> np.ndarray:
         K,
         np.asarray(dist, dtype=np.float64),
         P=K,
-        criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12),
+        criteria=UNDISTORT_CRITERIA,
     ).reshape(4, n, 2)
     return np.array([q[0, :, 0].max(), q[2, :, 1].max(), q[1, :, 0].min(), q[3, :, 1].min()])
 

@@ -113,7 +113,7 @@ from typing import Literal
 import numpy as np
 
 from detservo.errors import DetservoError
-from detservo.geometry.camera import distort_normalised, undistort_box
+from detservo.geometry.camera import is_distorted, project_points, undistort_box
 
 Method = Literal["paper", "exact"]
 Shape = Literal["cylinder", "face"]
@@ -168,7 +168,7 @@ def triangulate(
     if dist is not None and len(dist) != 5:
         raise DetservoError(f"dist needs 5 values [k1, k2, p1, p2, k3], got {len(dist)}")
     args = (intrinsics, width, height, method, alpha, shape, use_top_edge, depth)
-    if dist is None or not any(d != 0.0 for d in dist):
+    if not is_distorted(dist):
         return _pinhole((u1, v1, u2, v2), *args)
     K = np.asarray(K, dtype=np.float64)
     b0 = undistort_box((u1, v1, u2, v2), K, dist)
@@ -230,12 +230,8 @@ def _outline(p, width, height, alpha, shape, depth, n_ring: int = 72) -> np.ndar
 
 def _box(points_cam, K, dist=None) -> np.ndarray:
     """Box (xyxy px) of optical-frame points, through the lens when ``dist`` is given."""
-    P = np.asarray(points_cam, dtype=np.float64)
-    xn, yn = P[:, 0] / P[:, 2], P[:, 1] / P[:, 2]
-    if dist is not None:
-        xn, yn = distort_normalised(xn, yn, dist)
-    u, v = K[0, 0] * xn + K[0, 2], K[1, 1] * yn + K[1, 2]
-    return np.array([u.min(), v.min(), u.max(), v.max()])
+    uv = project_points(points_cam, K, dist)
+    return np.concatenate([uv.min(axis=0), uv.max(axis=0)])
 
 
 def face_alpha(camera_yaw: float, face_normal_yaw: float) -> float:
