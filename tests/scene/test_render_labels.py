@@ -195,3 +195,22 @@ def test_moving_an_object_moves_its_pixels_and_label():
     want = projected_box(cam.to_record(), surface_points(wp.to_record(), "workpiece"))
     assert np.abs(after.box - want).max() <= 1.0
     assert after.box[0] < before[0] - 50  # +y is to the camera's left
+
+
+def test_slide_end_stop_stands_out_from_the_slide_floor():
+    """The labelled end of the slide must differ in the image from the floor behind it
+    (else the box's inner edge is invisible); measured on the rendered pixels of each."""
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        world = World()
+        add_machine(world, "M", "RS", 0.0, 0.0, 0.0, rng=rng)
+        end = world.of_kind("slide")[0]
+        body = world.of_kind("slide-body")[0]
+        target = end.T_world_object[:3, 3]
+        eye = target + end.facing * rng.uniform(0.3, 0.8) + [0, 0, rng.uniform(0.1, 0.3)]
+        result = render(world, paper_camera(look_at(eye, target)))
+        grey = result.rgb.astype(float).mean(axis=2)
+        on_end = grey[result.instance_ids == end.instance]
+        on_body = grey[result.instance_ids == body.instance]
+        assert on_end.size > 50 and on_body.size > 50
+        assert np.median(on_end) < 0.5 * np.median(on_body), (np.median(on_end), np.median(on_body))

@@ -19,6 +19,9 @@ Labelled parts, as concrete 3D boxes:
   outward face normal; a camera only gets a label for the end on its own side.
 - ``slide`` (ring station only): the outer 0.03 m of the slide's floor, 0.0585 m
   wide between its walls, top at 0.91 m, 0.02 m thick, at y = -0.28 m on the input face.
+  It is drawn as a dark end stop (the slide's colour times ``SLIDE_END_SHADE``) so that
+  its inner edge, the box's far side, is an edge in the image, as the real slide's end
+  plate is; drawn in the slide's own colour it is not, and no detector can place it.
 - ``workpiece``: base (40 mm diameter x 25 mm) with optional rings (8 mm each)
   and a cap (4 mm), all the same diameter, so the object is one convex cylinder.
 """
@@ -53,6 +56,7 @@ SLIDE_TOP = 0.91
 SLIDE_WIDTH = 0.0585
 SLIDE_FRONT_LENGTH = 0.03
 SLIDE_REACH = 0.26  # slide's outer end, x
+SLIDE_END_SHADE = 0.3  # the labelled end stop's colour = this x the slide's (no extra draw)
 
 # --- workpieces -------------------------------------------------------------------------
 WP_RADIUS = 0.02
@@ -351,12 +355,13 @@ def add_machine(
             walls,
         )
         Tf = at(SLIDE_REACH - SLIDE_FRONT_LENGTH / 2, SLIDE_OFFSET, SLIDE_TOP - 0.02)
+        end_c = tuple(SLIDE_END_SHADE * np.asarray(slide_c))
         world.add(
             "slide",
             f"{name}:slide",
             Tf,
             (SLIDE_FRONT_LENGTH, SLIDE_WIDTH, 0.02),
-            [Box(Tf, (SLIDE_FRONT_LENGTH, SLIDE_WIDTH, 0.02), slide_c)],
+            [Box(Tf, (SLIDE_FRONT_LENGTH, SLIDE_WIDTH, 0.02), end_c)],
             facing=R[:, 0].copy(),
         )
     return T
