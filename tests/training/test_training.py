@@ -3,6 +3,7 @@
 import json
 import pickle
 import urllib.error
+from pathlib import Path
 
 import pytest
 import torch
@@ -11,10 +12,16 @@ from detservo.errors import DetservoError
 from detservo.training.checkpoint import load_checkpoint, save_checkpoint
 from detservo.training.freeze import apply_freeze, parts, train_mode
 from detservo.training.loop import train
-from detservo.training.recipe import TrainRecipe
-from detservo.training.registry import adapt_state_dict, build_model, coco_state_dict
+from detservo.training.recipe import TrainRecipe, load_recipe
+from detservo.training.registry import (
+    adapt_state_dict,
+    available_models,
+    build_model,
+    coco_state_dict,
+)
 
 SSD = "ssdlite320_mobilenet_v3_large"
+RECIPES = Path(__file__).resolve().parents[2] / "training"
 
 
 def recipe(**kw):
@@ -252,3 +259,16 @@ def test_anchor_scales_travel_with_the_checkpoint(tiny, tmp_path):
     assert _anchor_sides(model).min().item() == pytest.approx(16.0, abs=1e-3)
     with pytest.raises(DetservoError, match="anchor_scales"):
         fine_tune_from(tiny, run, tmp_path / "s")
+
+
+@pytest.mark.parametrize(
+    "path",
+    sorted(p for p in RECIPES.glob("*.yaml") if not p.name.startswith("augment-")),
+    ids=lambda p: p.name,
+)
+def test_shipped_training_recipes_load(path):
+    """Every model recipe under training/ parses with strict keys, names a registered
+    model and finds its augmentation recipe (the commands in the docs run them)."""
+    r = load_recipe(path)
+    assert r.model in available_models()
+    assert Path(r.augment).exists()
