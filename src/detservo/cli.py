@@ -631,6 +631,10 @@ RobotOption = Annotated[
     str | None,
     typer.Option(help="Robot YAML (camera, limits, offsets) or a shipped name; default robotino."),
 ]
+ScoreOption = Annotated[
+    float | None,
+    typer.Option(help="Score threshold of the exported model (default: its card's)."),
+]
 
 
 @app.command("sim")
@@ -654,6 +658,7 @@ def sim_cmd(
     slip: Annotated[float, typer.Option(help="Base slip (relative std per axis).")] = 0.0,
     render: Annotated[bool, typer.Option(help="Oracle on rendered frames.")] = False,
     robot: RobotOption = None,
+    score: ScoreOption = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ):
     """One simulated grasping attempt: prints outcome, time and transitions; with --out writes
@@ -681,6 +686,7 @@ def sim_cmd(
         render,
         "gif" if gif else "mp4",
         robot,
+        score,
     )
     if json_out:
         d = res.to_json()
@@ -718,6 +724,7 @@ def bench_cmd(
     slip: Annotated[float, typer.Option(help="Base slip (relative std per axis).")] = 0.0,
     render: Annotated[bool, typer.Option(help="Oracle on rendered frames (slower).")] = False,
     robot: RobotOption = None,
+    score: ScoreOption = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the results as JSON.")] = False,
 ):
     """The paper's protocol on the simulator for visual servoing and the open-loop baseline:
@@ -742,7 +749,7 @@ def bench_cmd(
             prog.update(task_id, completed=done, total=total)
 
         results = bm.run_bench(
-            proto, methods, cfg, model, attempts, workers, seed, progress, robot=robot
+            proto, methods, cfg, model, attempts, workers, seed, progress, robot=robot, score=score
         )
     paths = bm.write_outputs(out, proto, results) if out is not None else []
     if json_out:

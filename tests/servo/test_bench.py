@@ -153,3 +153,26 @@ def test_bench_and_sim_take_a_robot_yaml(tmp_path):
     r = CliRunner().invoke(app, [*args.split(), "--robot", str(path), "--json"])
     assert r.exit_code == 0, r.output
     assert json.loads(r.output)["time_s"] == pytest.approx(slow["time_s"])
+
+
+def test_score_option_sets_the_exported_models_threshold(exported, capsys):
+    """--score reaches the detector a worker builds; the default is the card's; the
+    oracle has no threshold and a score outside [0, 1) is refused, each in one line."""
+    import numpy as np
+
+    path, card = exported
+    default = bm._detector(str(path))
+    assert default.model.score_threshold == card["postprocess"]["score_threshold"]
+    frame = np.random.default_rng(0).integers(0, 255, (120, 160, 3), dtype=np.uint8)
+    kept = default(frame)
+    t = float(np.median([d.score for d in kept]))
+    high = bm._shared("paper-evaluation", str(path), None, t)[3]  # as a bench worker builds it
+    assert high.model.score_threshold == t
+    fewer = high(frame)
+    assert 0 < len(fewer) < len(kept)
+    assert all(d.score > t for d in fewer)
+    assert main(["bench", "--model", "oracle", "--score", "0.2"]) == 1
+    assert "oracle has none" in capsys.readouterr().err
+    args = ["sim", "--model", str(path), "--task", "pick:C-BS:input", "--score", "1.5"]
+    assert main(args) == 1
+    assert "--score must be in [0, 1)" in capsys.readouterr().err

@@ -101,27 +101,38 @@ def _row(method: str, a: Attempt, res) -> dict:
     }
 
 
-def _detector(model):
+def _check_score(model, score: float | None) -> None:
+    if score is None:
+        return
+    if model == "oracle":
+        raise DetservoError("--score sets an exported model's threshold; the oracle has none")
+    if not 0.0 <= score < 1.0:
+        raise DetservoError(f"--score must be in [0, 1), got {score}")
+
+
+def _detector(model, score: float | None = None):
+    """The oracle, or the exported model at ``score`` (default: its card's threshold)."""
+    _check_score(model, score)
     if model == "oracle":
         return "oracle"
     from detservo.servo.detector import Detector
 
-    return Detector(model, colour="RGB", threads=1)
+    return Detector(model, colour="RGB", threads=1, score_threshold=score)
 
 
 @lru_cache(maxsize=8)
-def _shared(layout: str, model, robot: str | None = None):
+def _shared(layout: str, model, robot: str | None = None, score: float | None = None):
     """Per process: the layout, robot, baseline and detector, loaded once."""
     from detservo.scene.layout import load_layout
     from detservo.servo.openloop import load_baseline
 
-    return load_layout(layout), load_robot(robot), load_baseline(), _detector(model)
+    return load_layout(layout), load_robot(robot), load_baseline(), _detector(model, score)
 
 
 def run_attempt(job) -> dict:
     """One attempt (top level, so worker processes can run it)."""
-    method, a, layout, cfg, model, robot_source = job
-    lay, robot, baseline, det = _shared(layout, model, robot_source)
+    method, a, layout, cfg, model, robot_source, score = job
+    lay, robot, baseline, det = _shared(layout, model, robot_source, score)
     sim = Simulation(
         a.task,
         a.start,
@@ -138,12 +149,12 @@ def run_attempt(job) -> dict:
 
 
 def run_chain(
-    proto: Protocol, method: str, cfg: SimConfig, model="oracle", seed=0, robot=None
+    proto: Protocol, method: str, cfg: SimConfig, model="oracle", seed=0, robot=None, score=None
 ) -> list[dict]:
     """The tasks one after the other, each from the previous end pose (true)."""
     pose = tuple(proto.starts[0])
     rows = []
-    det = _detector(model)
+    det = _detector(model, score)
     robot_cfg = load_robot(robot)
     for k, task in enumerate(proto.tasks):
         a = Attempt(k, 0, pose, task, seed * 100003 + k)
@@ -173,17 +184,22 @@ def run_bench(
     seed: int = 0,
     progress=None,
     robot: str | None = None,
+    score: float | None = None,
 ) -> dict[str, list[dict]]:
     """``{method: [row per attempt]}``; ``progress(done, total)`` after each attempt;
-    ``robot``: a robot YAML path or shipped name (default robotino)."""
+    ``robot``: a robot YAML path or shipped name (default robotino); ``score``: the
+    exported model's score threshold (default its card's)."""
     cfg = cfg or SimConfig()
+    _check_score(model, score)  # here, not once per worker
     for m in methods:
         if m not in METHODS:
             raise DetservoError(f"method must be one of {', '.join(METHODS)}, got {m!r}")
     if proto.mode == "chain":
-        return {m: run_chain(proto, m, cfg, model, seed, robot) for m in methods}
+        return {m: run_chain(proto, m, cfg, model, seed, robot, score) for m in methods}
     jobs = [
-        (m, a, proto.layout, cfg, model, robot) for m in methods for a in attempts(proto, n, seed)
+        (m, a, proto.layout, cfg, model, robot, score)
+        for m in methods
+        for a in attempts(proto, n, seed)
     ]
     workers = workers or os.cpu_count() or 1
     rows: list[dict] = []

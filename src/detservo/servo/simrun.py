@@ -27,6 +27,7 @@ def run_sim(
     render: bool = False,
     video_format: str = "mp4",
     robot: str | None = None,
+    score: float | None = None,
 ) -> tuple[SimResult, list[Path]]:
     """Run one attempt from start pose ``start`` of ``protocol``; write into ``out``:
     ``sim.json`` (DESIGN.md sim schema plus the per-cycle trace), ``trajectory.png``,
@@ -53,7 +54,7 @@ def run_sim(
         robot=load_robot(robot),
         cfg=cfg,
         seed=seed,
-        detector=_detector(model),
+        detector=_detector(model, score),
         method=method,
         start_index=start,
         frame_sink=sink,
