@@ -751,9 +751,10 @@ def bench_cmd(
         results = bm.run_bench(
             proto, methods, cfg, model, attempts, workers, seed, progress, robot=robot, score=score
         )
-    paths = bm.write_outputs(out, proto, results) if out is not None else []
+    detector = bm.detector_info(model, score)
+    paths = bm.write_outputs(out, proto, results, detector) if out is not None else []
     if json_out:
-        typer.echo(json.dumps(bm.results_json(proto, results), indent=2))
+        typer.echo(json.dumps(bm.results_json(proto, results, detector), indent=2))
         return
     typer.echo(bm.table_markdown(results))
     if proto.mode == "chain":

@@ -94,6 +94,7 @@ def test_bench_cli_writes_table_csv_json_and_figure(tmp_path):
     data = json.loads((out / "results.json").read_text())
     assert data["protocol"] == "paper-100"
     assert set(data["methods"]["vs"]) >= {"attempts", "successes", "mean_time_s", "median_time_s"}
+    assert data["detector"] == {"model": "oracle"}
     assert (out / "figure5.png").stat().st_size > 1000
 
 
@@ -171,6 +172,12 @@ def test_score_option_sets_the_exported_models_threshold(exported, capsys):
     fewer = high(frame)
     assert 0 < len(fewer) < len(kept)
     assert all(d.score > t for d in fewer)
+    # results.json says which threshold a bench ran at
+    assert bm.detector_info(str(path)) == {
+        "model": str(path),
+        "score_threshold": card["postprocess"]["score_threshold"],
+    }
+    assert bm.detector_info(str(path), t)["score_threshold"] == t
     assert main(["bench", "--model", "oracle", "--score", "0.2"]) == 1
     assert "oracle has none" in capsys.readouterr().err
     args = ["sim", "--model", str(path), "--task", "pick:C-BS:input", "--score", "1.5"]

@@ -120,6 +120,17 @@ def _detector(model, score: float | None = None):
     return Detector(model, colour="RGB", threads=1, score_threshold=score)
 
 
+def detector_info(model, score: float | None = None) -> dict:
+    """What saw the frames, for results.json: the oracle, or the exported model and the
+    score threshold it ran at (``score``, else its card's)."""
+    if model == "oracle":
+        return {"model": "oracle"}
+    from detservo.export.card import card_path, read_card
+
+    card_threshold = read_card(card_path(model))["postprocess"]["score_threshold"]
+    return {"model": str(model), "score_threshold": card_threshold if score is None else score}
+
+
 @lru_cache(maxsize=8)
 def _shared(layout: str, model, robot: str | None = None, score: float | None = None):
     """Per process: the layout, robot, baseline and detector, loaded once."""
@@ -235,13 +246,19 @@ def summarize(rows: list[dict]) -> dict:
     return out
 
 
-def results_json(proto: Protocol, results: dict[str, list[dict]]) -> dict:
-    """The bench JSON of DESIGN.md, plus the per-kind breakdown."""
+def results_json(
+    proto: Protocol, results: dict[str, list[dict]], detector: dict | None = None
+) -> dict:
+    """The bench JSON of DESIGN.md, plus the per-kind breakdown and, when given, the
+    detector (:func:`detector_info`)."""
     methods = {}
     for m, rows in results.items():
         s = summarize(rows)
         methods[m] = {**s["all"], "by_kind": {k: s[k] for k in ("pick", "put")}}
-    return {"protocol": proto.name, "methods": methods}
+    out = {"protocol": proto.name, "methods": methods}
+    if detector is not None:
+        out["detector"] = detector
+    return out
 
 
 def table_markdown(results: dict[str, list[dict]]) -> str:
@@ -263,7 +280,9 @@ def table_markdown(results: dict[str, list[dict]]) -> str:
     return "\n".join(lines)
 
 
-def write_outputs(out: Path, proto: Protocol, results: dict[str, list[dict]]) -> list[Path]:
+def write_outputs(
+    out: Path, proto: Protocol, results: dict[str, list[dict]], detector: dict | None = None
+) -> list[Path]:
     """``attempts.csv`` (a row per attempt and method), ``results.json``, ``results.md``
     and, with matplotlib installed and both methods run, ``figure5.png``."""
     out = Path(out)
@@ -274,7 +293,8 @@ def write_outputs(out: Path, proto: Protocol, results: dict[str, list[dict]]) ->
         w = csv.DictWriter(fh, fieldnames=list(rows[0].keys()))
         w.writeheader()
         w.writerows(rows)
-    paths[1].write_text(json.dumps(results_json(proto, results), indent=2), encoding="utf-8")
+    data = results_json(proto, results, detector)
+    paths[1].write_text(json.dumps(data, indent=2), encoding="utf-8")
     paths[2].write_text(table_markdown(results) + "\n", encoding="utf-8")
     if "vs" in results and "open-loop" in results and proto.mode == "attempts":
         from detservo.servo.simplots import figure5
