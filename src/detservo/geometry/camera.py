@@ -195,6 +195,13 @@ def project_points(points_cam, K, dist=None) -> np.ndarray:
     return np.stack([K[0][0] * x + K[0][2], K[1][1] * y + K[1][2]], axis=1)
 
 
+def points_box(points_cam, K, dist=None) -> np.ndarray:
+    """The tight box (xyxy px) of optical-frame points (Z > 0) projected by
+    :func:`project_points`."""
+    uv = project_points(points_cam, K, dist)
+    return np.concatenate([uv.min(axis=0), uv.max(axis=0)])
+
+
 def distort_normalised(x: np.ndarray, y: np.ndarray, dist) -> tuple[np.ndarray, np.ndarray]:
     """Apply the Brown-Conrady model (module doc) to normalised coordinates."""
     k1, k2, p1, p2, k3 = dist

@@ -113,7 +113,7 @@ from typing import Literal
 import numpy as np
 
 from detservo.errors import DetservoError
-from detservo.geometry.camera import is_distorted, project_points, undistort_box
+from detservo.geometry.camera import is_distorted, points_box, undistort_box
 
 Method = Literal["paper", "exact"]
 Shape = Literal["cylinder", "face"]
@@ -171,16 +171,22 @@ def triangulate(
     if not is_distorted(dist):
         return _pinhole((u1, v1, u2, v2), *args)
     K = np.asarray(K, dtype=np.float64)
+    fx, _, cx, _ = intrinsics
     b0 = undistort_box((u1, v1, u2, v2), K, dist)
     b = b0
     for _ in range(2):
         p = _pinhole(b, *args)
-        a = alpha if alpha is not None else math.atan((0.5 * (b[0] + b[2]) - K[0, 2]) / K[0, 0])
+        a = alpha if alpha is not None else _bearing(b[0], b[2], fx, cx)
         outline = _outline(p, width, height, a, shape, depth)
         if outline[:, 2].min() <= 0.01:  # touching the lens: no outline to correct with
             break
-        b = b0 + _box(outline, K) - undistort_box(_box(outline, K, dist), K, dist)
+        b = b0 + points_box(outline, K) - undistort_box(points_box(outline, K, dist), K, dist)
     return _pinhole(b, *args)
+
+
+def _bearing(u1: float, u2: float, fx: float, cx: float) -> float:
+    """A yaw-symmetric object's alpha: the bearing of the box centre, atan(mean(dx))."""
+    return math.atan(0.5 * ((u1 - cx) / fx + (u2 - cx) / fx))
 
 
 def _pinhole(box, intrinsics, width, height, method, alpha, shape, use_top_edge, depth):
@@ -191,7 +197,7 @@ def _pinhole(box, intrinsics, width, height, method, alpha, shape, use_top_edge,
     dx_l, dx_r = (u1 - cx) / fx, (u2 - cx) / fx
     dy_t, dy_b = (v1 - cy) / fy, (v2 - cy) / fy
     if alpha is None:
-        alpha = math.atan(0.5 * (dx_l + dx_r))
+        alpha = _bearing(u1, u2, fx, cx)
 
     if method == "paper":
         p = _paper(dx_l, dx_r, dy_b, width, alpha)
@@ -226,12 +232,6 @@ def _outline(p, width, height, alpha, shape, depth, n_ring: int = 72) -> np.ndar
         for up in (0.0, h)
     ]
     return np.array(pts)
-
-
-def _box(points_cam, K, dist=None) -> np.ndarray:
-    """Box (xyxy px) of optical-frame points, through the lens when ``dist`` is given."""
-    uv = project_points(points_cam, K, dist)
-    return np.concatenate([uv.min(axis=0), uv.max(axis=0)])
 
 
 def face_alpha(camera_yaw: float, face_normal_yaw: float) -> float:

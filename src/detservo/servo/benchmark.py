@@ -201,7 +201,7 @@ def run_bench(
     ``robot``: a robot YAML path or shipped name (default robotino); ``score``: the
     exported model's score threshold (default its card's)."""
     cfg = cfg or SimConfig()
-    _check_score(model, score)  # here, not once per worker
+    _check_score(model, score)  # before any worker starts
     for m in methods:
         if m not in METHODS:
             raise DetservoError(f"method must be one of {', '.join(METHODS)}, got {m!r}")

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from detservo.geometry.camera import project_points
+from detservo.geometry.camera import points_box
 from detservo.scene.world import LABEL_CLASSES, World
 
 
@@ -86,14 +86,13 @@ def project_box(
 ) -> np.ndarray | None:
     """Box (xyxy px) of the points seen by the camera, or None (behind, cut, off).
 
-    ``dist`` (k1, k2, p1, p2, k3): the lens (:func:`~detservo.geometry.camera.project_points`);
+    ``dist`` (k1, k2, p1, p2, k3): the lens (:func:`~detservo.geometry.camera.points_box`);
     None or zeros: pinhole."""
     T_cw = rigid_inverse(T_world_camera) if T_camera_world is None else T_camera_world
     P = np.asarray(points_world) @ T_cw[:3, :3].T + T_cw[:3, 3]
     if np.any(P[:, 2] <= 0.02):
         return None
-    uv = project_points(P, K, dist)
-    box = np.concatenate([uv.min(axis=0), uv.max(axis=0)])
+    box = points_box(P, K, dist)
     W, H = size
     if box[0] < 0 or box[1] < 0 or box[2] > W - 1 or box[3] > H - 1:
         return None
