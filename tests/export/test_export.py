@@ -204,3 +204,58 @@ def test_preprocessing_matches_torchvision_resize(exported):
         x = model.preprocess(frame, colour)
         assert x.shape == ref.shape and x.dtype == np.float32 and x.flags.c_contiguous
         assert np.abs(x - ref).max() < 1e-5
+
+
+def test_accurate_tier_exports_with_parity_and_runs_on_any_frame_size(toy_ds, tmp_path):
+    """The accurate tier (Faster R-CNN, torchvision's whole graph in ONNX): export checks
+    parity on seeded noise frames at the graph's 640 x 480, and the runtime's stretch and
+    rescale give torch's detections on a frame of another size (320 x 240)."""
+    import torch
+
+    from detservo.datasets.canonical import load
+    from detservo.export.onnx_export import export_checkpoint
+    from detservo.export.torch_model import load_torch_model, torch_detect
+    from detservo.training.checkpoint import annotations_hash, save_checkpoint
+    from detservo.training.registry import build_model, set_inference_limits
+
+    from .fixtures import SIZES
+
+    name = "fasterrcnn_mobilenet_v3_large_fpn"
+    ds = load(toy_ds)
+    spec = ds.spec.to_dict()
+    for c in spec["classes"]:
+        c["width"], c["height"] = SIZES[c["name"]]
+    torch.manual_seed(0)
+    model = build_model(name, len(spec["classes"]), 480)
+    checkpoint = tmp_path / "weights" / "best.pt"
+    save_checkpoint(
+        checkpoint,
+        {
+            "model": model.state_dict(),
+            "model_name": name,
+            "num_classes": len(spec["classes"]),
+            "input_size": 480,
+            "epoch": 0,
+            "best_map": 0.0,
+            "history": [],
+            "recipe": {"val_score_threshold": 0.001, "max_detections": 100},
+            "spec": spec,
+            "annotations_hash": annotations_hash(ds["train"].to_coco()),
+        },
+    )
+    card = export_checkpoint(checkpoint, tmp_path / "frcnn.onnx")
+    assert card["graph"] == "torchvision-full"
+    assert (card["input"]["width"], card["input"]["height"]) == (640, 480)
+    assert card["parity"]["detections_compared"] > 0
+    assert card["parity"]["max_box_diff_px"] < 0.01  # same ops: far inside the 1 px tolerance
+
+    torch_model, _ = load_torch_model(checkpoint)
+    set_inference_limits(torch_model, 0.01, 100)
+    runtime = OnnxModel(tmp_path / "frcnn.onnx", score_threshold=0.01)
+    frame = np.random.default_rng(5).integers(0, 256, (240, 320, 3), dtype=np.uint8)
+    a, b = torch_detect(torch_model, frame), runtime(frame)
+    n, box_diff, _ = compare_detections(a, b, 0.01, 100, "320 x 240 noise frame")
+    assert n > 0 and box_diff < 0.01
+    assert (
+        b.boxes.min() >= 0 and b.boxes[:, [0, 2]].max() <= 320 and b.boxes[:, [1, 3]].max() <= 240
+    )
