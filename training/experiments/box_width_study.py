@@ -13,11 +13,14 @@ at the card's threshold) on
   (clamped to the frame), resized to the model's input like a frame: about twice the
   model-input pixels per object pixel for a 320-input model on a 640 x 480 frame.
 
-and reports the ratio r = predicted width / true width: median (bias), 10th-90th
-percentile (spread) and median |r - 1| (the typical depth error, relative).
+and reports ``found``, the fraction of true boxes with such a match (what the servo's
+tracker sees in one frame), and over those the ratio r = predicted width / true width:
+median (bias), 10th-90th percentile (spread) and median |r - 1| (the typical depth
+error, relative).
 
     python training/experiments/box_width_study.py --model export/ssdlite-rcll.onnx \
         --data datasets/rcll-synth-v2 --split test --limit 400
+    python training/experiments/box_width_study.py --classes slide --sizes 64 256
 """
 
 from __future__ import annotations
@@ -57,11 +60,13 @@ def zoom_crop(frame, box, min_side=160, factor=3.0):
 
 def summary(ratios) -> dict:
     r = np.asarray([x for x in ratios if np.isfinite(x)])
+    found = round(len(r) / len(ratios), 3) if len(ratios) else 0.0
     if not len(r):
-        return {"n": 0}
+        return {"n": 0, "found": found}
     p10, p90 = np.percentile(r, [10, 90])
     return {
         "n": len(r),
+        "found": found,
         "median": round(float(np.median(r)), 3),
         "p10": round(float(p10), 3),
         "p90": round(float(p90), 3),
@@ -76,6 +81,7 @@ def main() -> None:
     ap.add_argument("--split", default="test")
     ap.add_argument("--limit", type=int, default=400, help="boxes to study")
     ap.add_argument("--sizes", type=float, nargs="+", default=[32, 64, 128])
+    ap.add_argument("--classes", nargs="+", default=["workpiece", "conveyor"])
     ap.add_argument("--out", type=Path, default=None, help="write the summary as JSON")
     args = ap.parse_args()
 
@@ -95,7 +101,7 @@ def main() -> None:
             ),
             None,
         )
-        if size is None or names[ann["category_id"]] == "slide":
+        if size is None or names[ann["category_id"]] not in args.classes:
             continue
         path = Path(args.data) / "images" / images[ann["image_id"]]["file_name"]
         frame = cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB)
