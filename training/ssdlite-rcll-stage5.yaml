@@ -9,7 +9,7 @@ weights: none           # given on the command line: --weights runs/ssdlite-rcll
 train: all               # head | head+neck | all
 input_size: 320          # fixed square input of SSDlite 320
 anchor_scales: [0.03, 0.5]  # as in stage 1 (default boxes 10-230 px at 320)
-epochs: 5                # about 70 minutes here at 5 images/s
+epochs: 5                # 57.5 minutes here (5.7-7.4 images/s)
 batch_size: 16
 optimizer: {name: adamw, lr: 0.0003, weight_decay: 1.0e-4}
 schedule: {kind: cosine, warmup_iters: 100, warmup_factor: 0.001, min_lr_factor: 0.01}

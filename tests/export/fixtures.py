@@ -23,32 +23,22 @@ def toy_ds(tmp_path_factory):
     return root / "ds"
 
 
-@pytest.fixture(scope="session")
-def ssd_checkpoint(tmp_path_factory, toy_ds):
+def save_toy_checkpoint(path, model, model_name, input_size, toy_ds):
+    """Save ``model`` as a training checkpoint of the toy dataset (its classes given the
+    object sizes in SIZES), as ``detservo train`` writes one; returns ``path``."""
     from detservo.datasets.canonical import load
 
-    torch.manual_seed(0)
     ds = load(toy_ds)
-    model = build_model(SSD, len(TOY_CLASSES), 320)
-    with torch.no_grad():  # untrained, torchvision's init gives near-constant scores (ties)
-        for mod in model.modules():
-            if isinstance(mod, torch.nn.BatchNorm2d):
-                mod.running_var.uniform_(0.5, 2.0)
-                mod.running_mean.normal_(0, 0.1)
-                mod.bias.normal_(0, 0.2)
-        for q in model.head.parameters():
-            q.add_(torch.randn_like(q) * 0.05)
     spec = ds.spec.to_dict()
     for c in spec["classes"]:
         c["width"], c["height"] = SIZES[c["name"]]
-    path = tmp_path_factory.mktemp("ckpt") / "weights" / "best.pt"
     save_checkpoint(
         path,
         {
             "model": model.state_dict(),
-            "model_name": SSD,
+            "model_name": model_name,
             "num_classes": len(TOY_CLASSES),
-            "input_size": 320,
+            "input_size": input_size,
             "epoch": 0,
             "best_map": 0.0,
             "history": [],
@@ -58,6 +48,22 @@ def ssd_checkpoint(tmp_path_factory, toy_ds):
         },
     )
     return path
+
+
+@pytest.fixture(scope="session")
+def ssd_checkpoint(tmp_path_factory, toy_ds):
+    torch.manual_seed(0)
+    model = build_model(SSD, len(TOY_CLASSES), 320)
+    with torch.no_grad():  # untrained, torchvision's init gives near-constant scores (ties)
+        for mod in model.modules():
+            if isinstance(mod, torch.nn.BatchNorm2d):
+                mod.running_var.uniform_(0.5, 2.0)
+                mod.running_mean.normal_(0, 0.1)
+                mod.bias.normal_(0, 0.2)
+        for q in model.head.parameters():
+            q.add_(torch.randn_like(q) * 0.05)
+    path = tmp_path_factory.mktemp("ckpt") / "weights" / "best.pt"
+    return save_toy_checkpoint(path, model, SSD, 320, toy_ds)
 
 
 @pytest.fixture(scope="session")

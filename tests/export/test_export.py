@@ -212,37 +212,16 @@ def test_accurate_tier_exports_with_parity_and_runs_on_any_frame_size(toy_ds, tm
     rescale give torch's detections on a frame of another size (320 x 240)."""
     import torch
 
-    from detservo.datasets.canonical import load
     from detservo.export.onnx_export import export_checkpoint
     from detservo.export.torch_model import load_torch_model, torch_detect
-    from detservo.training.checkpoint import annotations_hash, save_checkpoint
     from detservo.training.registry import build_model, set_inference_limits
 
-    from .fixtures import SIZES
+    from .fixtures import TOY_CLASSES, save_toy_checkpoint
 
     name = "fasterrcnn_mobilenet_v3_large_fpn"
-    ds = load(toy_ds)
-    spec = ds.spec.to_dict()
-    for c in spec["classes"]:
-        c["width"], c["height"] = SIZES[c["name"]]
-    torch.manual_seed(0)
-    model = build_model(name, len(spec["classes"]), 480)
-    checkpoint = tmp_path / "weights" / "best.pt"
-    save_checkpoint(
-        checkpoint,
-        {
-            "model": model.state_dict(),
-            "model_name": name,
-            "num_classes": len(spec["classes"]),
-            "input_size": 480,
-            "epoch": 0,
-            "best_map": 0.0,
-            "history": [],
-            "recipe": {"val_score_threshold": 0.001, "max_detections": 100},
-            "spec": spec,
-            "annotations_hash": annotations_hash(ds["train"].to_coco()),
-        },
-    )
+    torch.manual_seed(0)  # torchvision's own init; the export's parity frames are seeded noise
+    model = build_model(name, len(TOY_CLASSES), 480)
+    checkpoint = save_toy_checkpoint(tmp_path / "weights" / "best.pt", model, name, 480, toy_ds)
     card = export_checkpoint(checkpoint, tmp_path / "frcnn.onnx")
     assert card["graph"] == "torchvision-full"
     assert (card["input"]["width"], card["input"]["height"]) == (640, 480)
