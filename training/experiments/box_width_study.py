@@ -30,9 +30,9 @@ import json
 from collections import defaultdict
 from pathlib import Path
 
-import cv2
 import numpy as np
 
+from detservo.datasets.imageio import read_rgb
 from detservo.export.runtime import box_iou_one, load_onnx_model
 
 
@@ -90,7 +90,7 @@ def main() -> None:
     names = {c["id"]: c["name"] for c in coco["categories"]}
     images = {i["id"]: i for i in coco["images"]}
     ratios = defaultdict(lambda: {"full": [], "zoom": []})
-    studied = 0
+    studied, frame_id = 0, None
     for ann in coco["annotations"]:
         x, y, w, h = ann["bbox"]
         size = next(
@@ -103,11 +103,12 @@ def main() -> None:
         )
         if size is None or names[ann["category_id"]] not in args.classes:
             continue
-        path = Path(args.data) / "images" / images[ann["image_id"]]["file_name"]
-        frame = cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB)
+        if ann["image_id"] != frame_id:  # an image's boxes are consecutive: read, detect once
+            frame_id = ann["image_id"]
+            frame = read_rgb(Path(args.data) / "images" / images[frame_id]["file_name"])
+            full = model(frame)
         true_box = (x, y, x + w, y + h)
         key = f"{names[ann['category_id']]} {size} px"
-        full = model(frame)
         crop, (x0, y0) = zoom_crop(frame, true_box)
         zoom = model(crop)
         zoom_boxes = zoom.boxes + np.array([x0, y0, x0, y0])
