@@ -15,7 +15,7 @@ from detservo.scene.effects import (
 )
 from detservo.scene.layout import build_world, load_layout
 from detservo.scene.render import render
-from detservo.scene.sampling import SceneConfig, ViewConfig, relative_yaw, sample_scene
+from detservo.scene.sampling import SceneConfig, ViewConfig, _level, relative_yaw, sample_scene
 from detservo.scene.world import BELT_TOP, machine_input_point
 
 
@@ -66,6 +66,30 @@ def test_sampled_views_follow_the_config_and_the_seed():
     b = sample_scene(np.random.default_rng(99), layouts, paper_camera(), SceneConfig(), view)
     ra, rb = render(a.world, a.camera, a.settings), render(b.world, b.camera, b.settings)
     assert np.array_equal(ra.rgb, rb.rgb) and np.array_equal(ra.instance_ids, rb.instance_ids)
+
+
+def test_level_views_keep_the_optical_axis_horizontal_and_put_the_target_in_its_column():
+    cam = paper_camera()
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        eye = np.array([*rng.uniform(-2, 2, 2), rng.uniform(0.85, 1.0)])
+        target = eye + np.array([*rng.uniform(-1.0, 1.0, 2), rng.uniform(-0.1, 0.1)])
+        u = rng.uniform(100, 540)
+        T = _level(eye, target, u, cam, roll=0.0)
+        assert abs(T[2, 2]) < 1e-12 and T[2, 1] == pytest.approx(-1.0)  # z level, y down
+        (uv,), (depth,) = cam.with_pose(T).project(target[None])
+        # pinhole by hand: the depth is the horizontal distance along the axis
+        d = target - eye
+        rho = float(d[:2] @ T[:2, 2])
+        assert depth == pytest.approx(rho)
+        assert uv[0] == pytest.approx(u, abs=1e-9)
+        assert uv[1] == pytest.approx(cam.cy + cam.fy * (eye[2] - target[2]) / rho, abs=1e-9)
+    layouts = [load_layout("paper-evaluation")]
+    view = ViewConfig(height=(0.93, 0.93), roll=0.0, level=True, relative_yaw=0.5, bearing=0.5)
+    for i in range(8):
+        s = sample_scene(np.random.default_rng(i), layouts, cam, SceneConfig(), view)
+        T = s.camera.T_world_camera
+        assert abs(T[2, 2]) < 1e-12 and s.camera.position[2] == pytest.approx(0.93)
 
 
 def test_effects_do_what_their_formulas_say():

@@ -12,7 +12,14 @@ sees its target during a task:
   and the height drawn around belt height;
 - the orientation: z axis towards the target, then turned so that the target
   appears at a pixel drawn from the central part of the image, plus a small roll;
-  the optical axis stays within ``relative_yaw`` of the inward face normal.
+  the optical axis stays within ``relative_yaw`` of the inward face normal;
+- or, with ``level`` (a camera mounted level, as on the reference robot, whose camera
+  rides the gripper's x/y carriages at a fixed height): the optical axis horizontal, its
+  yaw ``psi = atan2(d_y, d_x) + atan((u - cx) / fx)`` for the horizontal direction
+  ``d`` to the target and a column ``u`` drawn as above, so the target appears in that
+  column; its row then follows from the height difference, ``v = cy + fy dz / rho``
+  (``dz`` the camera's height above the target, ``rho`` the distance along the axis),
+  and the roll is drawn as above.
 
 Everything is drawn from the generator passed in: the same state, the same scene.
 """
@@ -40,6 +47,7 @@ class ViewConfig:
     target_region: float = 0.7  # the target appears in the central fraction of the image
     roll: float = 0.05  # rad
     relative_yaw: float = 0.785  # rad, most the optical axis turns away from the face normal
+    level: bool = False  # optical axis horizontal (a level-mounted camera), see module doc
 
     def __post_init__(self):
         if not 0 < self.distance[0] <= self.distance[1]:
@@ -131,6 +139,15 @@ def _aim(eye, target, u, v, camera: Camera, roll: float) -> np.ndarray:
     return make_T(R, eye)
 
 
+def _level(eye, target, u, camera: Camera, roll: float) -> np.ndarray:
+    """T_world_camera at ``eye``, optical axis horizontal, that shows ``target`` in column
+    ``u`` (module doc), turned by ``roll`` about its axis."""
+    d = np.asarray(target, dtype=float) - np.asarray(eye, dtype=float)
+    psi = float(np.arctan2(d[1], d[0]) + np.arctan((u - camera.cx) / camera.fx))
+    ahead = np.asarray(eye, dtype=float) + np.array([np.cos(psi), np.sin(psi), 0.0])
+    return look_at(eye, ahead, roll=roll)
+
+
 def sample_scene(
     rng: np.random.Generator,
     layouts: list[Layout],
@@ -203,7 +220,9 @@ def sample_scene(
         shrink = 1.0 - attempt / max_tries  # fall back towards a centred target
         u = camera.cx + rng.uniform(-0.5, 0.5) * region * shrink * camera.width
         v = camera.cy + rng.uniform(-0.5, 0.5) * region * shrink * camera.height
-        T_wc = _aim(eye, p, u, v, camera, roll)
+        T_wc = (
+            _level(eye, p, u, camera, roll) if view_cfg.level else _aim(eye, p, u, v, camera, roll)
+        )
         if relative_yaw(T_wc, n_face) <= view_cfg.relative_yaw:
             break
     cam = camera.with_pose(T_wc)
