@@ -149,6 +149,10 @@ def test_one_split_holds_every_image_with_the_same_pixels(synth_pair, tmp_path):
     synthesize(tmp_path / "test-only", 10, seed=7, workers=1, progress=False, split="test")
     ds = load(tmp_path / "test-only")
     assert list(ds.splits) == ["test"] and len(ds["test"]) == 10
+    assert ds.spec.provenance["command"] == "detservo data synth --n 10 --seed 7 --split test"
+    synthesize(tmp_path / "cfg", 1, seed=7, workers=1, progress=False, config=DEFAULT_CONFIG)
+    command = load(tmp_path / "cfg").spec.provenance["command"]
+    assert command == f"detservo data synth --n 1 --seed 7 --config {DEFAULT_CONFIG}"
     # the split changes where images go, not what is rendered
     ref = load(synth_pair[0])
     ref_by_index = {Path(r["file_name"]).stem: r for s in ref.splits.values() for r in s.images}

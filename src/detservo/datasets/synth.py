@@ -210,6 +210,7 @@ def synthesize(
             **spec.provenance,
             "source": "detservo data synth",
             "command": f"detservo data synth --n {n} --seed {seed}"
+            + (f" --config {config}" if config is not None else "")
             + (f" --split {split}" if split else ""),
             "seed": seed,
             "n": n,
