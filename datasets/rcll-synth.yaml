@@ -23,6 +23,7 @@ view:
   target_region: 0.7                  # target appears in the central 70 % of the image
   roll: 0.05
   relative_yaw: 0.785                 # optical axis off the inward face normal, +-45 deg
+  level: false                        # true: optical axis horizontal (rcll-synth-level.yaml)
 scene:
   targets: {workpiece: 0.45, conveyor: 0.35, slide: 0.2}
   extra_machines: [0, 3]
