@@ -31,8 +31,8 @@ import math
 from pathlib import Path
 
 import numpy as np
+from box_width_study import best_match  # this folder: the same box match
 
-from detservo.export.runtime import box_iou_one
 from detservo.geometry.triangulate import triangulate
 from detservo.servo.benchmark import _detector, bench_config, load_protocol
 from detservo.servo.oracle import rigid_inverse
@@ -76,21 +76,21 @@ def record(model_path: str, attempts: int, seed0: int = 0) -> list[dict]:
             T = sim.camera_pose()
             truth = [b for _, c, b in sim.oracle.true_boxes(T) if c == WORKPIECE]
             p_cam = (rigid_inverse(T) @ np.append(sim.wp.T_world_object[:3, 3], 1.0))[:3]
-            boxes = [d.box for d in dets if d.class_id == WORKPIECE]
-            if truth and boxes and 0 < p_cam[2] < 1.5:
-                tb = np.asarray(truth[0], dtype=np.float64)
-                cand = np.asarray(boxes, dtype=np.float64)
-                iou = box_iou_one(tb, cand)
-                if iou.max() > 0.3:
-                    rows.append(
-                        {
-                            "task": task,
-                            "start": start,
-                            "true": p_cam.tolist(),
-                            "true_box": tb.tolist(),
-                            "box": cand[int(np.argmax(iou))].tolist(),
-                        }
-                    )
+            box = None
+            if truth and dets and 0 < p_cam[2] < 1.5:
+                box = best_match(
+                    [d.box for d in dets], [d.class_id for d in dets], truth[0], WORKPIECE
+                )
+            if box is not None:
+                rows.append(
+                    {
+                        "task": task,
+                        "start": start,
+                        "true": p_cam.tolist(),
+                        "true_box": np.asarray(truth[0], dtype=np.float64).tolist(),
+                        "box": box.tolist(),
+                    }
+                )
             return dets, rgb
 
         sim.detect = logged

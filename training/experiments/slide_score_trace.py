@@ -26,9 +26,8 @@ SLIDE = 2
 TASK = "put:C-RS1:slide"
 
 
-def trace(model: str, start: int, seed: int, shown: float) -> dict:
-    proto = load_protocol("paper-100")
-    det = _detector(model, 0.05)
+def trace(det, proto, start: int, seed: int, shown: float) -> dict:
+    """One attempt from ``start`` with the bench's ``seed``; ``det`` runs at score 0.05."""
     sim = Simulation(
         TASK,
         tuple(proto.starts[start]),
@@ -78,10 +77,11 @@ def main() -> None:
     ap.add_argument("--threshold", type=float, default=0.25, help="what the servo is given")
     a = ap.parse_args()
     proto = load_protocol("paper-100")
+    det = _detector(a.model, 0.05)
     k = proto.tasks.index(TASK)
     for start in a.starts:
         # the bench's seed of attempt (start, task) is its attempt index
-        print(trace(a.model, start, start * len(proto.tasks) + k, a.threshold), flush=True)
+        print(trace(det, proto, start, start * len(proto.tasks) + k, a.threshold), flush=True)
 
 
 if __name__ == "__main__":
