@@ -23,7 +23,8 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 data_app = typer.Typer(
-    help="Datasets: import, export, validate, split, stats, preview, synth.", no_args_is_help=True
+    help="Datasets: import, export, validate, split, merge, stats, preview, synth, augment.",
+    no_args_is_help=True,
 )
 app.add_typer(data_app, name="data")
 
@@ -193,6 +194,30 @@ def data_split(
 
     ds = split_dataset(dataset, val=val, test=test, seed=seed)
     typer.echo("split " + ", ".join(f"{k}: {len(v)} images" for k, v in ds.splits.items()))
+
+
+@data_app.command("merge")
+def data_merge(
+    datasets: Annotated[
+        list[Path], typer.Argument(help="Two or more canonical dataset folders, same classes.")
+    ],
+    out: Annotated[Path, typer.Option("--out", "-o", help="New dataset folder to write.")],
+    name: Annotated[
+        str | None, typer.Option(help="Name in dataset.yaml (default: OUT's folder name).")
+    ] = None,
+    overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
+):
+    """Pool datasets split by split (train with train, val with val...) into a new one.
+
+    The classes must agree in names, order and sizes. Images are copied under a folder per
+    source, ids renumbered, and dataset.yaml records every source's provenance.
+
+    Example: detservo data merge datasets/rcll-synth-v2 datasets/rcll-synth-level-4 --out datasets/rcll-synth-pool
+    """
+    from detservo.datasets.merge import merge_datasets
+
+    counts = merge_datasets(datasets, out, name=name, overwrite=overwrite)
+    typer.echo(f"wrote {out}: " + ", ".join(f"{k}: {v} images" for k, v in counts.items()))
 
 
 @data_app.command("stats")

@@ -25,34 +25,10 @@ from detservo.augment.pipeline import (
 )
 from detservo.augment.recipe import Recipe, load_recipe
 from detservo.config import to_dict
-from detservo.datasets.boxes import xywh_to_xyxy
-from detservo.datasets.canonical import DatasetWriter, Split, load
+from detservo.datasets.canonical import DatasetWriter, copy_split, load
 from detservo.datasets.imageio import write_image
 from detservo.errors import DetservoError
 from detservo.progress import track
-
-COCO_IMAGE_KEYS = {"id", "file_name", "width", "height"}
-COCO_ANNOTATION_KEYS = {"id", "image_id", "category_id", "bbox", "area", "iscrowd", "segmentation"}
-
-
-def _copy_split(writer: DatasetWriter, split: Split) -> None:
-    """Copy a split untouched: image bytes, records and annotation extras."""
-    for i, record in enumerate(track(split.images, f"copy {split.name}")):
-        name = writer.copy_image(split.image_path(i), record["file_name"])
-        anns = split.annotations_of(record["id"])
-        writer.add_image(
-            split.name,
-            name,
-            record["width"],
-            record["height"],
-            xywh_to_xyxy([a["bbox"] for a in anns]),
-            [a["category_id"] for a in anns],
-            record_extra={k: v for k, v in record.items() if k not in COCO_IMAGE_KEYS},
-            annotation_extras=[
-                {k: v for k, v in a.items() if k not in COCO_ANNOTATION_KEYS} for a in anns
-            ],
-            iscrowd=[a.get("iscrowd", 0) for a in anns],
-        )
 
 
 def _copy_name(file_name: str, copy: int) -> str:
@@ -124,6 +100,6 @@ def augment_dataset(
         counts["train"] = len(work)
         for name, split in dataset.splits.items():
             if name != "train":
-                _copy_split(writer, split)
+                copy_split(writer, split)
                 counts[name] = len(split)
     return counts

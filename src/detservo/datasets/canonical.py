@@ -324,6 +324,39 @@ class DatasetWriter:
         self.spec.save(self.tmp / "dataset.yaml")
 
 
+COCO_IMAGE_KEYS = {"id", "file_name", "width", "height"}
+COCO_ANNOTATION_KEYS = {"id", "image_id", "category_id", "bbox", "area", "iscrowd", "segmentation"}
+
+
+def copy_split(
+    writer: DatasetWriter, split: Split, prefix: str = "", into: str | None = None
+) -> int:
+    """Copy a split's images untouched into ``writer`` (with a progress bar): image bytes,
+    records and annotation extras; ids are renumbered. ``prefix``: a folder put before each
+    file name; ``into``: the split to add them to (default the same name). Returns the
+    number of images copied."""
+    from detservo.progress import track
+
+    for i in track(range(len(split.images)), f"copy {split.name}"):
+        record = split.images[i]
+        name = writer.copy_image(split.image_path(i), f"{prefix}{record['file_name']}")
+        anns = split.annotations_of(record["id"])
+        writer.add_image(
+            into or split.name,
+            name,
+            record["width"],
+            record["height"],
+            xywh_to_xyxy([a["bbox"] for a in anns]),
+            [a["category_id"] for a in anns],
+            record_extra={k: v for k, v in record.items() if k not in COCO_IMAGE_KEYS},
+            annotation_extras=[
+                {k: v for k, v in a.items() if k not in COCO_ANNOTATION_KEYS} for a in anns
+            ],
+            iscrowd=[a.get("iscrowd", 0) for a in anns],
+        )
+    return len(split.images)
+
+
 def _split_key(name: str) -> tuple[int, str]:
     return (SPLIT_ORDER.index(name) if name in SPLIT_ORDER else len(SPLIT_ORDER), name)
 

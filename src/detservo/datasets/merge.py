@@ -1,0 +1,96 @@
+"""``detservo data merge``: pool canonical datasets into one, split by split.
+
+The sources must name the same classes in the same order with the same physical sizes
+(the class index is the category id, and the sizes travel into the handoff card, so a
+pool of datasets that disagree on either would train a model with wrong labels or wrong
+triangulation). Each split of the output holds that split of every source that has it
+(train with train, val with val...), image bytes and records copied untouched and ids
+renumbered. Images go under a folder named after their source (``SRC.name/...``; the
+source's position is put before the name when two sources share a folder name), so no
+two file names clash. ``dataset.yaml`` records the command and each source's name, path,
+size and provenance.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+from detservo.datasets.canonical import Dataset, DatasetWriter, copy_split, load
+from detservo.datasets.spec import DatasetSpec
+from detservo.errors import DetservoError
+
+
+def _class_line(ds: Dataset) -> str:
+    return ", ".join(
+        f"{c.name} ({c.width} x {c.height} m)" if c.width or c.height else c.name
+        for c in ds.classes
+    )
+
+
+def check_compatible(datasets: Sequence[Dataset]) -> None:
+    """One-line error naming the first source whose classes (names, order, sizes) differ
+    from the first source's."""
+    first = datasets[0]
+    for ds in datasets[1:]:
+        if tuple(ds.classes) != tuple(first.classes):
+            raise DetservoError(
+                f"classes differ from {first.root}'s: [{_class_line(ds)}] against "
+                f"[{_class_line(first)}] (names, order and sizes must agree)",
+                where=ds.root / "dataset.yaml",
+            )
+
+
+def source_folders(roots: Sequence[Path]) -> list[str]:
+    """The folder each source's images go under: its folder name, or ``K-name`` (K its
+    1-based position) when two sources share a name."""
+    names = [r.name for r in roots]
+    return [f"{k}-{n}" if names.count(n) > 1 else n for k, n in enumerate(names, start=1)]
+
+
+def merge_datasets(
+    sources: Sequence[str | os.PathLike],
+    out: str | os.PathLike,
+    name: str | None = None,
+    overwrite: bool = False,
+) -> dict[str, int]:
+    """Write ``out``: the split-by-split union of ``sources`` (module doc). Returns the
+    images written per split."""
+    if len(sources) < 2:
+        raise DetservoError("give at least two datasets to merge")
+    roots = [Path(s) for s in sources]
+    resolved = [r.resolve() for r in roots]
+    for k, r in enumerate(resolved):
+        if r in resolved[:k]:
+            raise DetservoError("dataset given twice", where=roots[k])
+        if Path(out).resolve() == r:
+            raise DetservoError("the output is one of the sources", where=roots[k])
+    datasets = [load(r) for r in roots]
+    check_compatible(datasets)
+    folders = source_folders(roots)
+    spec = DatasetSpec(
+        name or Path(out).name,
+        datasets[0].spec.classes,
+        {
+            "source": "detservo data merge",
+            "command": "detservo data merge " + " ".join(str(r) for r in roots),
+            "sources": [
+                {
+                    "path": str(r),
+                    "name": ds.spec.name,
+                    "folder": folder,
+                    "images": {k: len(v) for k, v in ds.splits.items()},
+                    "provenance": ds.spec.provenance,
+                }
+                for r, ds, folder in zip(roots, datasets, folders, strict=True)
+            ],
+        },
+    )
+    counts: dict[str, int] = {}
+    with DatasetWriter(out, spec, overwrite=overwrite) as writer:
+        for ds, folder in zip(datasets, folders, strict=True):
+            for split_name, split in ds.splits.items():
+                n = copy_split(writer, split, prefix=f"{folder}/")
+                counts[split_name] = counts.get(split_name, 0) + n
+    return counts
