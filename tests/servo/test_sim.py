@@ -292,3 +292,39 @@ def test_clean_pick_and_put_with_a_distorted_camera():
         res = Simulation(task, (-2.5, 1.5, 0.0), robot=robot, seed=5).run()
         assert res.success, res.outcome
         assert res.grasp_error_m < 0.0003
+
+
+def _rails(world):
+    """The belt guide rails of the world: its long thin aluminium boxes."""
+    from detservo.scene.primitives import Box
+    from detservo.scene.world import MPS_LENGTH_X, RAIL_THICKNESS
+
+    return [
+        p
+        for p in world.primitives
+        if isinstance(p, Box) and tuple(p.size[:2]) == (MPS_LENGTH_X, RAIL_THICKNESS)
+    ]
+
+
+def test_belt_workpieces_stand_between_the_rails_and_shelf_ones_keep_their_scatter():
+    from detservo.scene.world import RAIL_THICKNESS, WP_RADIUS
+
+    lateral = {"belt": [], "shelf": []}
+    for seed in range(40):
+        for task in ("pick:C-BS:output", "pick:C-RS1:input", "pick:C-CS1:shelf-left"):
+            sim = Simulation(task, (0.0, 0.0, 0.0), seed=seed)
+            c = sim.wp.T_world_object[:3, 3]
+            kind = "shelf" if "shelf" in task else "belt"
+            lateral[kind].append(sim._machine_local(c, sim.task.machine)[1])
+            if kind == "belt":
+                rails = _rails(sim.world)
+                assert len(rails) == 2 * len(sim.layout.machines)
+                for rail in rails:  # the cylinder clears each rail box it stands beside
+                    x, y, _ = (np.linalg.inv(rail.T_world) @ np.append(c, 1.0))[:3]
+                    if abs(x) <= rail.size[0] / 2 + WP_RADIUS:
+                        assert abs(y) >= RAIL_THICKNESS / 2 + WP_RADIUS - 1e-9, (seed, task)
+    belt, shelf = np.abs(lateral["belt"]), np.abs(lateral["shelf"])
+    assert belt.max() <= 0.0025 + 1e-12
+    # a normal of sigma 5 mm passes 2.5 mm in 62 % of draws: those rest against a rail
+    assert 0.45 < np.mean(np.isclose(belt, 0.0025)) < 0.8
+    assert np.mean(shelf > 0.0025) > 0.45 and shelf.max() > 0.008  # no rails on a shelf

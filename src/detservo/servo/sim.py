@@ -54,8 +54,10 @@ from detservo.scene.world import (
     BELT_TOP,
     MPS_LENGTH_X,
     MPS_WIDTH_Y,
+    RAIL_GAP,
     SLIDE_OFFSET,
     SLIDE_TOP,
+    WP_RADIUS,
     add_workpiece,
     workpiece_spots,
 )
@@ -76,7 +78,6 @@ from detservo.servo.targets import (
 )
 
 SHELF_SPOT = {"shelf-left": "shelf2", "shelf-middle": "shelf1", "shelf-right": "shelf0"}
-WP_RADIUS = 0.02
 
 
 @dataclass(frozen=True)
@@ -99,7 +100,7 @@ class SimConfig:
     slip: float = 0.0  # 1, per-axis relative slip (std)
     odom_scale: tuple[float, float, float] = (0.01, 0.01, 0.01)  # 1, odometry scale error
     nav: NavConfig = field(default_factory=NavConfig)
-    placement_sigma: float = 0.005  # m, workpiece placement scatter per axis
+    placement_sigma: float = 0.005  # m, workpiece placement scatter per axis (belt: y clipped)
     oracle: OracleConfig = field(default_factory=OracleConfig)
     render: bool = False  # oracle on rendered frames (and frames for video)
     rules: GraspRules = field(default_factory=GraspRules)
@@ -166,6 +167,9 @@ class SimResult:
             ],
         }
 
+
+BELT_PLAY = RAIL_GAP / 2 - WP_RADIUS
+"""Lateral play of a workpiece between a belt's guide rails, m (2.5 mm)."""
 
 FrameSink = Callable[[np.ndarray, list, object], None]
 
@@ -249,7 +253,11 @@ class Simulation:
 
     # ------------------------------------------------------------------ world set-up
     def _place_workpieces(self) -> None:
-        """The task's workpiece (picks) at its spot with placement scatter."""
+        """The task's workpiece (picks) at its spot with placement scatter: normal, sigma
+        ``placement_sigma`` per axis of the spot frame (x along the belt or shelf, y
+        across). On a belt the guide rails (``RAIL_GAP`` = 45 mm apart) leave a 40 mm
+        workpiece ``BELT_PLAY`` = 2.5 mm either side, so ``y`` is clipped to that: a
+        workpiece pushed further rests against a rail (it cannot stand inside one)."""
         self.wp = None
         if self.task.action != "pick":
             return
@@ -259,6 +267,8 @@ class Simulation:
         if key not in spots:
             raise DetservoError(f"{self.task.machine} ({mtype}) has no spot {self.task.place!r}")
         j = self._rng_place.normal(0.0, self.cfg.placement_sigma, 2)
+        if key in ("input", "output"):  # the guide rails hold it: |y| <= their clearance
+            j[1] = np.clip(j[1], -BELT_PLAY, BELT_PLAY)
         T = spots[key] @ make_T(t=(j[0], j[1], 0.0))
         self.wp = add_workpiece(self.world, T, base="red")
 
