@@ -328,13 +328,10 @@ COCO_IMAGE_KEYS = {"id", "file_name", "width", "height"}
 COCO_ANNOTATION_KEYS = {"id", "image_id", "category_id", "bbox", "area", "iscrowd", "segmentation"}
 
 
-def copy_split(
-    writer: DatasetWriter, split: Split, prefix: str = "", into: str | None = None
-) -> int:
-    """Copy a split's images untouched into ``writer`` (with a progress bar): image bytes,
-    records and annotation extras; ids are renumbered. ``prefix``: a folder put before each
-    file name; ``into``: the split to add them to (default the same name). Returns the
-    number of images copied."""
+def copy_split(writer: DatasetWriter, split: Split, prefix: str = "") -> int:
+    """Copy a split's images untouched into the writer's split of the same name (with a
+    progress bar): image bytes, records and annotation extras; ids are renumbered.
+    ``prefix``: a folder put before each file name. Returns the number of images copied."""
     from detservo.progress import track
 
     for i in track(range(len(split.images)), f"copy {split.name}"):
@@ -342,7 +339,7 @@ def copy_split(
         name = writer.copy_image(split.image_path(i), f"{prefix}{record['file_name']}")
         anns = split.annotations_of(record["id"])
         writer.add_image(
-            into or split.name,
+            split.name,
             name,
             record["width"],
             record["height"],

@@ -254,8 +254,7 @@ class Simulation:
     # ------------------------------------------------------------------ world set-up
     def _place_workpieces(self) -> None:
         """The task's workpiece (picks) at its spot with placement scatter: normal, sigma
-        ``placement_sigma`` per axis of the spot frame (x along the belt or shelf, y
-        across). On a belt the guide rails (``RAIL_GAP`` = 45 mm apart) leave a 40 mm
+        ``placement_sigma`` per axis of the machine frame (x along the belt, y across it). On a belt the guide rails (``RAIL_GAP`` = 45 mm apart) leave a 40 mm
         workpiece ``BELT_PLAY`` = 2.5 mm either side, so ``y`` is clipped to that: a
         workpiece pushed further rests against a rail (it cannot stand inside one)."""
         self.wp = None
