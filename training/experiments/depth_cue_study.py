@@ -35,6 +35,7 @@ from box_width_study import best_match  # this folder: the same box match
 
 from detservo.geometry.triangulate import triangulate
 from detservo.servo.benchmark import _detector, bench_config, load_protocol
+from detservo.servo.benchmark import attempts as bench_attempts
 from detservo.servo.oracle import rigid_inverse
 from detservo.servo.robot import load_robot
 from detservo.servo.sim import Simulation
@@ -56,9 +57,8 @@ def record(model_path: str, attempts: int, seed0: int = 0) -> list[dict]:
     cls = det.classes[WORKPIECE]
     K = robot.camera.K
     rows: list[dict] = []
-    jobs = [(k // len(proto.tasks), proto.tasks[k % len(proto.tasks)]) for k in range(100)]
-    picks = [(s, t) for s, t in jobs if t.startswith("pick")][:attempts]
-    for i, (start, task) in enumerate(picks):
+    picks = [(a.start_index, a.task) for a in bench_attempts(proto) if a.task.startswith("pick")]
+    for i, (start, task) in enumerate(picks[:attempts]):
         sim = Simulation(
             task,
             tuple(proto.starts[start]),

@@ -18,7 +18,7 @@ import argparse
 import numpy as np
 
 from detservo.export.runtime import box_iou_one
-from detservo.servo.benchmark import _detector, bench_config, load_protocol
+from detservo.servo.benchmark import Attempt, _detector, attempts, bench_config, load_protocol
 from detservo.servo.robot import load_robot
 from detservo.servo.sim import Simulation
 
@@ -26,17 +26,17 @@ SLIDE = 2
 TASK = "put:C-RS1:slide"
 
 
-def trace(det, proto, start: int, seed: int, shown: float) -> dict:
-    """One attempt from ``start`` with the bench's ``seed``; ``det`` runs at score 0.05."""
+def trace(det, proto, attempt: Attempt, shown: float) -> dict:
+    """One bench attempt (its start pose and seed); ``det`` runs at score 0.05."""
     sim = Simulation(
-        TASK,
-        tuple(proto.starts[start]),
+        attempt.task,
+        attempt.start,
         layout=proto.layout,
         robot=load_robot(None),
         cfg=bench_config(render=True),
-        seed=seed,
+        seed=attempt.seed,
         detector=det,
-        start_index=start,
+        start_index=attempt.start_index,
     )
     detect, frames = sim.detect, []
 
@@ -57,7 +57,7 @@ def trace(det, proto, start: int, seed: int, shown: float) -> dict:
     seen = [f for f in frames if f[0] is not None]
     scores = np.array([s for _, s in seen if s is not None])
     return {
-        "start": start,
+        "start": attempt.start_index,
         "outcome": res.outcome,
         "frames": len(frames),
         "slide_in_view": len(seen),
@@ -78,10 +78,9 @@ def main() -> None:
     a = ap.parse_args()
     proto = load_protocol("paper-100")
     det = _detector(a.model, 0.05)
-    k = proto.tasks.index(TASK)
+    slide_puts = {att.start_index: att for att in attempts(proto) if att.task == TASK}
     for start in a.starts:
-        # the bench's seed of attempt (start, task) is its attempt index
-        print(trace(det, proto, start, start * len(proto.tasks) + k, a.threshold), flush=True)
+        print(trace(det, proto, slide_puts[start], a.threshold), flush=True)
 
 
 if __name__ == "__main__":

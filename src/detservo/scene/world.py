@@ -63,6 +63,8 @@ WP_RADIUS = 0.02
 BASE_HEIGHT = 0.025
 RING_HEIGHT = 0.008
 CAP_HEIGHT = 0.004
+BELT_PLAY = RAIL_GAP / 2 - WP_RADIUS
+"""How far a workpiece on a belt can stand off the belt's centre line, m (2.5 mm)."""
 
 BASE_COLOURS = {
     "red": (0.78, 0.08, 0.07),

@@ -51,10 +51,10 @@ from detservo.geometry.planar import Pose2, compose, relative, wrap_angle
 from detservo.geometry.transforms import make_T, planar_pose
 from detservo.scene.layout import Layout, build_world, load_layout
 from detservo.scene.world import (
+    BELT_PLAY,
     BELT_TOP,
     MPS_LENGTH_X,
     MPS_WIDTH_Y,
-    RAIL_GAP,
     SLIDE_OFFSET,
     SLIDE_TOP,
     WP_RADIUS,
@@ -168,9 +168,6 @@ class SimResult:
         }
 
 
-BELT_PLAY = RAIL_GAP / 2 - WP_RADIUS
-"""Lateral play of a workpiece between a belt's guide rails, m (2.5 mm)."""
-
 FrameSink = Callable[[np.ndarray, list, object], None]
 
 
@@ -254,9 +251,10 @@ class Simulation:
     # ------------------------------------------------------------------ world set-up
     def _place_workpieces(self) -> None:
         """The task's workpiece (picks) at its spot with placement scatter: normal, sigma
-        ``placement_sigma`` per axis of the machine frame (x along the belt, y across it). On a belt the guide rails (``RAIL_GAP`` = 45 mm apart) leave a 40 mm
-        workpiece ``BELT_PLAY`` = 2.5 mm either side, so ``y`` is clipped to that: a
-        workpiece pushed further rests against a rail (it cannot stand inside one)."""
+        ``placement_sigma`` per axis of the machine frame (x along the belt, y across it).
+        On a belt the guide rails (``RAIL_GAP`` = 45 mm apart) leave a 40 mm workpiece
+        ``BELT_PLAY`` = 2.5 mm either side, so ``y`` is clipped to that: a workpiece pushed
+        further rests against a rail (it cannot stand inside one)."""
         self.wp = None
         if self.task.action != "pick":
             return
