@@ -98,3 +98,9 @@ sequencing:                   # section 10
   fine_tune_timeout_s: 10.0   # s, detservo choice
   grasp_step_timeout_s: 8.0   # s, detservo choice
   max_searches: 4             # detservo choice: Search entered more often: Failed
+  search_scan:                # m, gripper (x, y) visited in turn at the search pose while the
+    - [0.1, 0.0]              # target is not seen (z at home); detservo choice: forward
+    - [0.1, 0.03]             # first (nearer, larger, lower in the image), then sideways
+    - [0.1, -0.03]            # at both reaches
+    - [0.0, -0.03]
+    - [0.0, 0.03]

@@ -80,7 +80,7 @@ def run_loop(
     record=False,
 ):
     """Drive the servo to the end. Navigation stand-in: in Search, move towards the goal at
-    0.5 m/s along a straight line. Returns (outputs, final pose, gripper), or with
+    0.5 m/s along a straight line, "reached" once there. Returns (outputs, final pose, gripper), or with
     ``record`` (outputs, [(pose, gripper position) per cycle])."""
     rng = np.random.default_rng(seed)
     pose = np.array(start_pose, dtype=float)
@@ -88,11 +88,12 @@ def run_loop(
     outs = []
     states = []
     t = 0.0
+    status = "active"
     while t < t_max:
         g = grip.position
         T = T_odom_camera(tuple(pose), g, servo.robot)
         dets = oracle(T)
-        out = servo.step(t, tuple(pose), g, detections=dets)
+        out = servo.step(t, tuple(pose), g, detections=dets, nav_status=status)
         outs.append(out)
         states.append((pose.copy(), g.copy()))
         if out.finished:
@@ -104,8 +105,11 @@ def run_loop(
             d = goal - pose
             d[2] = (d[2] + math.pi) % (2 * math.pi) - math.pi
             step = min(1.0, 0.5 * dt / max(1e-9, np.linalg.norm(d[:2])))
-            pose = pose + step * d if np.linalg.norm(d[:2]) > 1e-3 else goal
+            arrived = np.linalg.norm(d[:2]) <= 1e-3
+            pose = goal if arrived else pose + step * d
+            status = "reached" if arrived else "active"
         else:
+            status = "active"
             v = out.base_velocity * (1.0 + slip * rng.normal(size=3))
             c, s = math.cos(pose[2]), math.sin(pose[2])
             pose = pose + dt * np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])

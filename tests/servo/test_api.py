@@ -3,6 +3,7 @@ converge (grasp where the object really is), and stay within limits on any input
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import subprocess
 import sys
@@ -13,9 +14,9 @@ import pytest
 from detservo.errors import DetservoError
 from detservo.geometry.planar import compose
 from detservo.servo.api import ObjectClass, VisualServo
-from detservo.servo.kinematics import end_effector_in_base
+from detservo.servo.kinematics import T_odom_camera, end_effector_in_base
 
-from .servo_loop import Oracle, box_corners_world, cylinder_world, run_loop
+from .servo_loop import Oracle, box_corners_world, cylinder_world, project_box, run_loop
 
 K_SIZE = (640, 480)
 C_BS = (-1.5, 1.475, 0.0)
@@ -137,6 +138,76 @@ def test_pick_survives_misses_noise_and_slip(seed):
     assert outs[-1].success, [str(t) for t in sv.transitions]
     ee = ee_odom_at(outs, poses, "close")
     assert np.linalg.norm(ee[:2] - truth[:2]) < 0.01
+
+
+SLIDE_BOX = ((0.26, 0.26), (-0.28 - 0.02925, -0.28 + 0.02925), (0.89, 0.91))
+
+
+class MinWidth:
+    """A detector that misses whatever is narrower than ``min_px`` in the image."""
+
+    def __init__(self, oracle: Oracle, min_px: float):
+        self.oracle, self.min_px = oracle, min_px
+
+    def __call__(self, T_odom_cam):
+        return [d for d in self.oracle(T_odom_cam) if d[0][2] - d[0][0] >= self.min_px]
+
+
+def without_scan(robot):
+    return dataclasses.replace(
+        robot, sequencing=dataclasses.replace(robot.sequencing, search_scan=())
+    )
+
+
+def test_search_scan_finds_a_slide_too_small_to_detect_from_the_search_pose():
+    pts = box_corners_world(C_RS1, *SLIDE_BOX)
+    sv = VisualServo()
+    sv.start("put:C-RS1:slide", C_RS1, 0.0)
+    home = np.asarray(sv.robot.gripper.home)
+    K = sv.robot.camera.K
+
+    def width(grip):
+        box = project_box(pts, T_odom_camera(sv.search_goal, grip, sv.robot), K, K_SIZE)
+        return box[2] - box[0]
+
+    # the first scan point takes the camera nearer: the slide grows from w0 to w1
+    first = np.array([*sv.robot.sequencing.search_scan[0], home[2]])
+    w0, w1 = width(home), width(first)
+    min_px = (w0 + w1) / 2
+    assert w0 < min_px < w1
+
+    def attempt(servo):
+        servo.start("put:C-RS1:slide", C_RS1, 0.0)
+        det = MinWidth(Oracle(pts, 2, K, K_SIZE), min_px)
+        return run_loop(servo, det, (-4.5, 1.5, -math.pi / 2), record=True, t_max=60)
+
+    outs, _ = attempt(VisualServo(robot=without_scan(sv.robot)))
+    assert outs[-1].state == "Failed" and "not found" in outs[-1].reason
+
+    outs, poses = attempt(sv)
+    assert outs[-1].success, [str(t) for t in sv.transitions]
+    ee = ee_odom_at(outs, poses, "open")
+    into = world_point(C_RS1, 0.26 - 0.02, -0.28, 0.0)
+    assert np.linalg.norm(ee[:2] - into[:2]) < 0.006
+
+
+def test_search_scan_visits_its_points_in_turn_while_nothing_is_seen():
+    sv = VisualServo()
+    sv.start("pick:C-BS:output", C_BS, 0.0)
+    oracle = Oracle(np.zeros((0, 3)), 0, sv.robot.camera.K, K_SIZE)
+    outs, _ = run_loop(sv, oracle, (-0.5, 0.5, math.pi), record=True, t_max=60)
+    sent = [
+        tuple(np.round(o.gripper_target, 6)) for o in outs if o.gripper_send and o.state == "Search"
+    ]
+    home = tuple(sv.robot.gripper.home)
+    z = home[2]
+    points = [(x, y, z) for x, y in sv.robot.sequencing.search_scan]
+    assert len(points) >= 2 and sent[0] == home
+    visited = sent[1:]
+    # every target sent after home is the next scan point, round and round
+    assert visited == [points[k % len(points)] for k in range(len(visited))]
+    assert len(visited) > len(points)  # 30 s of search: at least one full round
+    assert outs[-1].state == "Failed" and "not found" in outs[-1].reason
 
 
 def test_lost_target_goes_back_to_search_and_fails_without_it():

@@ -43,5 +43,9 @@ def test_invalid_values_are_refused():
     data["camera"]["rate_hz"] = 10.0  # a frame every 0.1 s, the servo every 0.066 s
     with pytest.raises(ConfigError, match="frame period"):
         load_robot(data)
+    data = to_dict(load_robot())
+    data["sequencing"]["search_scan"] = [[0.1, 0.0], [0.1, 0.05]]  # y travel is +-0.0375
+    with pytest.raises(ConfigError, match=r"search_scan point \(0.1, 0.05\)"):
+        load_robot(data)
     with pytest.raises(ConfigError, match="no shipped robot"):
         load_robot("nosuchrobot")

@@ -8,6 +8,17 @@ velocity command (base frame), the navigation goal while searching, the gripper 
 state and the reason for it. The simulator is one such driver; docs/SERVO.md shows a
 real robot's loop.
 
+Search scan (``sequencing.search_scan``, detservo's addition to the paper's Search):
+once navigation reports it has arrived (``nav_status="reached"``), while the target is
+not seen, the gripper visits
+the listed (x, y) axis positions in turn, z at home. The camera rides on the x/y
+carriages, so each point shows the target from another place (y: sideways by
+``fx dy / Z`` px at depth ``Z``; x: nearer, larger and lower in the image). A detector's
+score for one object depends on where in the image it falls; a target that scores under
+the threshold from one place may score above it from another. The scan holds the point
+it is heading for while the target is seen, so the frames that confirm it are not cut
+short; with no points the gripper waits at home.
+
 All the maths lives in the small modules this one wires together:
 :mod:`~detservo.servo.tracking` (triangulation + filter), :mod:`~detservo.servo.targets`
 (target poses), :mod:`~detservo.servo.controllers` (control laws),
@@ -177,6 +188,8 @@ class VisualServo:
         self._back_off_target = None
         self._prev_state, self._prev_step = State.SEARCH, None
         self._logged = 0
+        self._nav_arrived = False
+        self._scan_index = 0
 
     @property
     def transitions(self) -> list[Transition]:
@@ -239,6 +252,7 @@ class VisualServo:
         b_target = base_target(g_odom, self.normal_yaw, self.robot.targets)
         g_axes = gripper_axes_for(point_in_base(T_odom_base, g_odom), self.robot)
 
+        self._nav_arrived = nav_status == "reached"
         obs = self._observe(t, T_odom_base, grip, upd, b_target, g_axes, nav_status)
         seq.update(obs)
         return self._command(t, T_odom_base, grip, upd, g_odom, b_target, g_axes)
@@ -304,7 +318,7 @@ class VisualServo:
         force_send = entered
         if state == State.SEARCH:
             nav_goal = self.search_goal
-            want = np.asarray(self.robot.gripper.home, dtype=np.float64)
+            want = self._search_gripper_target(grip, upd.seen_in_row)
         elif state == State.MOVE:
             if entered:
                 self.base.reset(t)
@@ -349,6 +363,23 @@ class VisualServo:
             measured=upd.accepted,
             transitions=list(new),
         )
+
+    def _search_gripper_target(self, grip: np.ndarray, seen_in_row: int) -> np.ndarray:
+        """Home until navigation has arrived, then the scan points in turn (module doc): the next one once the gripper is aligned with the current one and the target
+        was not seen in this frame."""
+        home = np.asarray(self.robot.gripper.home, dtype=np.float64)
+        points = self.robot.sequencing.search_scan
+        if not points or not self._nav_arrived:
+            self._scan_index = 0
+            return home
+        k = self._scan_index % len(points)
+        want = np.array([points[k][0], points[k][1], home[2]])
+        tol = np.asarray(self.robot.gripper.aligned_tolerance)
+        if seen_in_row == 0 and np.all(np.abs(grip - want) < tol):
+            self._scan_index = k + 1
+            k = self._scan_index % len(points)
+            want = np.array([points[k][0], points[k][1], home[2]])
+        return want
 
     def _should_send(self, want: np.ndarray, grip: np.ndarray, force: bool) -> bool:
         """Re-send only when the target moved past the threshold (moving vs idle)."""

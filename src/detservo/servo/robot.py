@@ -242,6 +242,9 @@ class SequencingConfig:
     fine_tune_timeout_s: float
     grasp_step_timeout_s: float
     max_searches: int  # Search entered more often than this: Failed
+    # gripper (x, y) axis positions, m, visited in turn at the search pose while the
+    # target is not seen (z stays at home); empty: the gripper waits at home
+    search_scan: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self):
         for name in ("search_min_seen", "move_max_missed", "fine_tune_max_missed", "max_searches"):
@@ -276,6 +279,15 @@ class RobotConfig:
                 f"base.control_period_s {self.base.control_period_s} s is shorter than the "
                 f"camera's frame period 1/camera.rate_hz = {frame_period:.4f} s"
             )
+        g = self.gripper
+        for x, y in self.sequencing.search_scan:
+            if not (
+                g.x.travel_min <= x <= g.x.travel_max and g.y.travel_min <= y <= g.y.travel_max
+            ):
+                raise ValueError(
+                    f"sequencing.search_scan point ({x}, {y}) is outside the gripper's x/y "
+                    f"travel [{g.x.travel_min}, {g.x.travel_max}] x [{g.y.travel_min}, {g.y.travel_max}] m"
+                )
 
 
 #: Where the shipped robot files live in a source checkout.

@@ -3,7 +3,8 @@ reference doc section 10).
 
 States and transitions (thresholds from :class:`~detservo.servo.robot.SequencingConfig`):
 
-- ``Search``: navigation drives to the search pose. -> ``MoveBaseAndGripper`` once the
+- ``Search``: navigation drives to the search pose (there the gripper scans, see
+  :mod:`detservo.servo.api`). -> ``MoveBaseAndGripper`` once the
   target was seen in more than ``search_min_seen - 1`` frames in a row and the robot is
   within ``search_pose_tolerance_m`` / ``_rad`` of the search pose (or navigation has
   arrived); -> ``Failed`` if navigation fails, the search times out, or Search was
