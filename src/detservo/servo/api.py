@@ -10,14 +10,13 @@ real robot's loop.
 
 Search scan (``sequencing.search_scan``, detservo's addition to the paper's Search):
 once navigation reports it has arrived (``nav_status="reached"``), while the target is
-not seen, the gripper visits
-the listed (x, y) axis positions in turn, z at home. The camera rides on the x/y
-carriages, so each point shows the target from another place (y: sideways by
-``fx dy / Z`` px at depth ``Z``; x: nearer, larger and lower in the image). A detector's
-score for one object depends on where in the image it falls; a target that scores under
-the threshold from one place may score above it from another. The scan holds the point
-it is heading for while the target is seen, so the frames that confirm it are not cut
-short; with no points the gripper waits at home.
+not seen, the gripper visits the listed (x, y) axis positions in turn, z at home. The
+camera rides on the x/y carriages, so each point shows the target from another place
+(y: sideways by ``fx dy / Z`` px at depth ``Z``; x: nearer, larger and lower in the
+image). A detector's score for one object depends on where in the image it falls; a
+target that scores under the threshold from one place may score above it from another.
+The scan holds the point it is heading for while the target is seen, so the frames that
+confirm it are not cut short; with no points the gripper waits at home.
 
 All the maths lives in the small modules this one wires together:
 :mod:`~detservo.servo.tracking` (triangulation + filter), :mod:`~detservo.servo.targets`
@@ -365,8 +364,9 @@ class VisualServo:
         )
 
     def _search_gripper_target(self, grip: np.ndarray, seen_in_row: int) -> np.ndarray:
-        """Home until navigation has arrived, then the scan points in turn (module doc): the next one once the gripper is aligned with the current one and the target
-        was not seen in this frame."""
+        """Home until navigation has arrived, then the scan points in turn (module doc):
+        the next one once the gripper is aligned with the current one and the target was
+        not seen in this frame."""
         home = np.asarray(self.robot.gripper.home, dtype=np.float64)
         points = self.robot.sequencing.search_scan
         if not points or not self._nav_arrived:
