@@ -9,7 +9,13 @@ import yaml
 
 from detservo.cli import main
 from detservo.datasets import load
-from detservo.datasets.synth import DEFAULT_CONFIG, ImageMaker, split_assignment, synthesize
+from detservo.datasets.synth import (
+    DEFAULT_CONFIG,
+    ImageMaker,
+    load_synth_config,
+    split_assignment,
+    synthesize,
+)
 from detservo.datasets.validate import validate
 from tests.scene.helpers import projected_box, surface_points
 
@@ -163,3 +169,13 @@ def test_one_split_holds_every_image_with_the_same_pixels(synth_pair, tmp_path):
         ).read_bytes()
     with pytest.raises(Exception, match="plain split name"):
         synthesize(tmp_path / "bad", 2, seed=7, workers=1, progress=False, split="../x")
+
+
+@pytest.mark.parametrize(
+    "path", sorted(DEFAULT_CONFIG.parent.glob("rcll-synth*.yaml")), ids=lambda p: p.name
+)
+def test_shipped_synth_configs_load(path):
+    """Every generator config under datasets/ parses with strict keys and finds its spec
+    (the commands in their headers run them)."""
+    cfg, base = load_synth_config(path)
+    assert (base / cfg.spec).is_file() and cfg.name == path.stem

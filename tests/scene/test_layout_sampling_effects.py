@@ -118,3 +118,24 @@ def test_effects_config_checks_its_ranges():
         EffectsConfig(exposure=(1.5, 0.5))
     with pytest.raises(ValueError, match="jpeg_quality"):
         EffectsConfig(jpeg_quality=(0, 90))
+
+
+def test_bare_workpiece_probability_sets_the_share_of_bare_bases():
+    layouts = [load_layout("paper-evaluation")]
+
+    def bare_share(p: float) -> tuple[float, int]:
+        parts = []
+        for i in range(30):
+            cfg = SceneConfig(bare_workpiece_probability=p)
+            s = sample_scene(np.random.default_rng(i), layouts, paper_camera(), cfg, ViewConfig())
+            parts += [len(o.primitives) for o in s.world.objects.values() if o.kind == "workpiece"]
+        return float(np.mean(np.array(parts) == 1)), len(parts)
+
+    share, n = bare_share(1.0)
+    assert share == 1.0 and n > 200
+    # otherwise bare means no ring (1 in 4) and no cap (0.4): 0.1, and p + (1 - p) 0.1
+    for p, expected in ((0.0, 0.1), (0.4, 0.46)):
+        share, n = bare_share(p)
+        assert abs(share - expected) < 4 * np.sqrt(expected * (1 - expected) / n), (p, share)
+    with pytest.raises(ValueError, match="bare_workpiece_probability"):
+        SceneConfig(bare_workpiece_probability=1.5)

@@ -65,6 +65,9 @@ class SceneConfig:
     )
     extra_machines: tuple[int, int] = (0, 3)
     workpiece_probability: float = 0.5  # each belt end / shelf slot / slide holds one
+    # each workpiece is a bare base (no ring, no cap) with this probability, else 0-3
+    # rings and a cap with probability 0.6; 0 draws nothing extra (older datasets)
+    bare_workpiece_probability: float = 0.0
     floor_workpieces: tuple[int, int] = (0, 2)
     distractors: tuple[int, int] = (1, 5)
     robots: tuple[int, int] = (0, 2)
@@ -78,6 +81,8 @@ class SceneConfig:
             raise ValueError(
                 f"unknown target kind(s) {sorted(unknown)} (workpiece, conveyor, slide)"
             )
+        if not 0.0 <= self.bare_workpiece_probability <= 1.0:
+            raise ValueError("bare_workpiece_probability must lie in [0, 1]")
         if not self.targets or min(self.targets.values()) < 0 or sum(self.targets.values()) <= 0:
             raise ValueError("targets need non-negative weights with a positive sum")
         for name in ("extra_machines", "floor_workpieces", "distractors", "robots"):
@@ -94,8 +99,12 @@ class SampledScene:
     meta: dict
 
 
-def _random_workpiece(world, T, rng, cv, name="workpiece"):
+def _random_workpiece(world, T, rng, cv, bare=0.0, name="workpiece"):
+    """A random workpiece; a bare base with probability ``bare`` (drawn only when > 0, so
+    that a config without it draws the same scenes as before the option existed)."""
     base = str(rng.choice(list(W.BASE_COLOURS)))
+    if bare > 0.0 and rng.random() < bare:
+        return W.add_workpiece(world, T, base, (), None, rng=rng, colour_variation=cv, name=name)
     n_rings = int(rng.integers(0, 4))
     rings = tuple(str(c) for c in rng.choice(list(W.RING_COLOURS), n_rings))
     cap = str(rng.choice(list(W.CAP_COLOURS))) if rng.random() < 0.6 else None
@@ -159,6 +168,7 @@ def sample_scene(
     """One random scene and camera (see module doc)."""
     layout = layouts[int(rng.integers(len(layouts)))]
     cv = scene_cfg.colour_variation
+    bare = scene_cfg.bare_workpiece_probability
     world, poses = build_world(layout, rng=rng, colour_variation=cv)
     machines = {m.name: (m.type, poses[m.name]) for m in layout.machines}
 
@@ -189,7 +199,7 @@ def sample_scene(
             if (
                 kind == "workpiece" and is_target_spot
             ) or rng.random() < scene_cfg.workpiece_probability:
-                _random_workpiece(world, T, rng, cv)
+                _random_workpiece(world, T, rng, cv, bare)
 
     n_face = T_m[:3, 0] * (1.0 if side != "output" else -1.0)
     t_face = np.array([-n_face[1], n_face[0], 0.0])
@@ -242,7 +252,7 @@ def sample_scene(
                 machine_poses.append(Tm)
                 for T in W.workpiece_spots(Tm, mt).values():
                     if rng.random() < scene_cfg.workpiece_probability:
-                        _random_workpiece(world, T, rng, cv)
+                        _random_workpiece(world, T, rng, cv, bare)
                 break
 
     def free_floor_point(min_eye: float):
@@ -262,7 +272,7 @@ def sample_scene(
     ):
         q = free_floor_point(0.3)
         if q is not None:
-            _random_workpiece(world, make_T(t=(q[0], q[1], 0.0)), rng, cv)
+            _random_workpiece(world, make_T(t=(q[0], q[1], 0.0)), rng, cv, bare)
     for k in range(int(rng.integers(scene_cfg.robots[0], scene_cfg.robots[1] + 1))):
         q = free_floor_point(0.6)
         if q is not None:
