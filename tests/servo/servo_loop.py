@@ -80,8 +80,8 @@ def run_loop(
     record=False,
 ):
     """Drive the servo to the end. Navigation stand-in: in Search, move towards the goal at
-    0.5 m/s along a straight line, "reached" once there. Returns (outputs, final pose, gripper), or with
-    ``record`` (outputs, [(pose, gripper position) per cycle])."""
+    0.5 m/s along a straight line, "reached" once there. Returns (outputs, final pose,
+    gripper), or with ``record`` (outputs, [(pose, gripper position) per cycle])."""
     rng = np.random.default_rng(seed)
     pose = np.array(start_pose, dtype=float)
     grip = GripperAxes(servo.robot.gripper, t=0.0)

@@ -242,8 +242,9 @@ class SequencingConfig:
     fine_tune_timeout_s: float
     grasp_step_timeout_s: float
     max_searches: int  # Search entered more often than this: Failed
-    # gripper (x, y) axis positions, m, visited in turn at the search pose while the
-    # target is not seen (z stays at home); empty: the gripper waits at home
+    # gripper (x, y) axis positions, m, visited in turn once navigation has arrived at
+    # the search pose, while the target is not seen (z stays at home); empty: the
+    # gripper waits at home
     search_scan: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self):
