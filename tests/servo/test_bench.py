@@ -82,6 +82,23 @@ def test_summary_by_hand():
     assert s["all"]["mean_time_s"] == pytest.approx(70.0 / 3)
 
 
+def test_state_times_by_hand():
+    log = [
+        {"t": 0.0, "to": "Search"},
+        {"t": 4.0, "to": "MoveBaseAndGripper"},
+        {"t": 6.5, "to": "Search"},
+        {"t": 7.0, "to": "MoveBaseAndGripper"},
+        {"t": 8.0, "to": "OpenLoopGrasp"},
+        {"t": 19.0, "to": "Done"},
+    ]
+    assert bm.state_times(log, 19.0) == {
+        "Search": 4.5,
+        "MoveBaseAndGripper": 3.5,
+        "OpenLoopGrasp": 11.0,
+        "Done": 0.0,
+    }
+
+
 def test_bench_cli_writes_table_csv_json_and_figure(tmp_path):
     out = tmp_path / "b"
     r = CliRunner().invoke(
@@ -91,6 +108,9 @@ def test_bench_cli_writes_table_csv_json_and_figure(tmp_path):
     assert "| vs | all | 2 |" in r.output and "| open-loop | all | 2 |" in r.output
     rows = list(csv.DictReader((out / "attempts.csv").read_text().splitlines()))
     assert len(rows) == 4 and {x["method"] for x in rows} == {"vs", "open-loop"}
+    for x in rows:  # each attempt's time splits into Search, the approach and the grasp
+        assert int(x["searches"]) >= 1
+        assert 0 < float(x["search_s"]) + float(x["grasp_s"]) < float(x["time_s"])
     data = json.loads((out / "results.json").read_text())
     assert data["protocol"] == "paper-100"
     assert set(data["methods"]["vs"]) >= {"attempts", "successes", "mean_time_s", "median_time_s"}

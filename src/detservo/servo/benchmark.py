@@ -80,7 +80,18 @@ def attempts(proto: Protocol, n: int | None = None, seed: int = 0) -> list[Attem
     return out
 
 
+def state_times(transitions: list[dict], end_s: float) -> dict[str, float]:
+    """Seconds spent in each state: a state entered at ``t_k`` lasts to ``t_{k+1}`` (the
+    last one to ``end_s``); a state entered several times sums its stays."""
+    times: dict[str, float] = {}
+    for k, tr in enumerate(transitions):
+        t_next = transitions[k + 1]["t"] if k + 1 < len(transitions) else end_s
+        times[tr["to"]] = times.get(tr["to"], 0.0) + max(0.0, float(t_next) - float(tr["t"]))
+    return times
+
+
 def _row(method: str, a: Attempt, res) -> dict:
+    stays = state_times(res.transitions, float(res.time_s))
     return {
         "method": method,
         "attempt": a.index,
@@ -97,6 +108,9 @@ def _row(method: str, a: Attempt, res) -> dict:
         if math.isfinite(res.min_clearance_m)
         else None,
         "collision": res.outcome.startswith("collision"),
+        "searches": sum(tr["to"] == "Search" for tr in res.transitions),
+        "search_s": round(stays.get("Search", 0.0), 3),
+        "grasp_s": round(stays.get("OpenLoopGrasp", 0.0), 3),
         "seed": a.seed,
     }
 

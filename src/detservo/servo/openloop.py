@@ -176,7 +176,7 @@ class OpenLoopGrasp:
         self.state, self.reason, self.t_state = "Search", "task started", float(t)
         self.steps = grasp_steps(self.task.action)
         self.step_i = 0
-        self.log = []
+        self.log = [Transition(float(t), "start", "Search", "task started")]
         self.targets = None  # (g_odom, base target)
         self.approach = None
         self.grasp_axes = None
