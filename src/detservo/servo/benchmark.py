@@ -25,6 +25,7 @@ from typing import Literal
 
 import numpy as np
 
+from detservo.atomic import atomic_file
 from detservo.config import load_config
 from detservo.errors import DetservoError
 from detservo.servo.robot import load_robot
@@ -303,13 +304,15 @@ def write_outputs(
     out.mkdir(parents=True, exist_ok=True)
     rows = [r for m in results for r in results[m]]
     paths = [out / "attempts.csv", out / "results.json", out / "results.md"]
-    with open(paths[0], "w", newline="", encoding="utf-8") as fh:
+    with atomic_file(paths[0]) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0].keys()))
         w.writeheader()
         w.writerows(rows)
     data = results_json(proto, results, detector)
-    paths[1].write_text(json.dumps(data, indent=2), encoding="utf-8")
-    paths[2].write_text(table_markdown(results) + "\n", encoding="utf-8")
+    with atomic_file(paths[1]) as tmp:
+        tmp.write_text(json.dumps(data, indent=2), encoding="utf-8")
+    with atomic_file(paths[2]) as tmp:
+        tmp.write_text(table_markdown(results) + "\n", encoding="utf-8")
     if "vs" in results and "open-loop" in results and proto.mode == "attempts":
         from detservo.servo.simplots import figure5
 
