@@ -72,6 +72,8 @@ tracking:                     # section 6
   slide_class: slide
   min_score: 0.0              # 1, the detector already applies its card's threshold
   conveyor_depth: 0.03        # m, the belt-end label is the last 0.03 m of the belt (scene world)
+  median_while_standing: true # detservo choice: while the base stands (fine-tune), the geometric
+                              # median of every measurement since it stopped (false: the paper)
   slide_depth: 0.0            # m, the slide label's sides are hidden by the slide walls: seen as a flat face
 
 targets:                      # section 7

@@ -15,6 +15,7 @@ from detservo.errors import DetservoError
 from detservo.geometry.planar import compose
 from detservo.servo.api import ObjectClass, VisualServo
 from detservo.servo.kinematics import T_odom_camera, end_effector_in_base
+from detservo.servo.sequencing import State
 
 from .servo_loop import Oracle, box_corners_world, cylinder_world, project_box, run_loop
 
@@ -208,6 +209,25 @@ def test_search_scan_visits_its_points_in_turn_while_nothing_is_seen():
     assert visited == [points[k % len(points)] for k in range(len(visited))]
     assert len(visited) > len(points)  # 30 s of search: at least one full round
     assert outs[-1].state == "Failed" and "not found" in outs[-1].reason
+
+
+def test_the_tracker_is_told_the_base_stands_exactly_in_fine_tune():
+    truth = world_point(C_BS, -0.14, 0.005, 0.90)
+    sv = VisualServo()
+    sv.start("pick:C-BS:output", C_BS, 0.0)
+    calls = []
+    update = sv.tracker.update
+
+    def spy(dets, T, standing=False):
+        calls.append((sv.seq.state, standing))
+        return update(dets, T, standing=standing)
+
+    sv.tracker.update = spy
+    oracle = Oracle(cylinder_world(truth), 0, sv.robot.camera.K, K_SIZE)
+    outs, _ = run_loop(sv, oracle, (-0.5, 0.5, math.pi), record=True)
+    assert outs[-1].success
+    assert {s for s, _ in calls} == {State.SEARCH, State.MOVE, State.FINE_TUNE}
+    assert all(standing == (state == State.FINE_TUNE) for state, standing in calls)
 
 
 def test_lost_target_goes_back_to_search_and_fails_without_it():

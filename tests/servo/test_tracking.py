@@ -12,7 +12,7 @@ import pytest
 from detservo.errors import DetservoError
 from detservo.servo.kinematics import T_odom_camera
 from detservo.servo.robot import load_robot
-from detservo.servo.tracking import Detection, MovingAverage, ObjectTracker
+from detservo.servo.tracking import Detection, MovingAverage, ObjectTracker, geometric_median
 
 from .servo_loop import cylinder_world, face_world, project_box
 
@@ -55,6 +55,61 @@ def test_measurement_in_odom_matches_ground_truth():
     for _ in range(5):
         upd = tr.update([(box_for(truth), 0, 0.9)], T)
     assert np.linalg.norm(upd.estimate - truth) < 1e-4  # history fully replaced
+
+
+def test_geometric_median_hand_cases():
+    line = np.array([[0.0, 0, 0], [1.0, 0, 0], [5.0, 0, 0]])
+    assert geometric_median(line) == pytest.approx([1.0, 0, 0])  # the middle point
+    square = np.array([[0.0, 0, 0], [1.0, 0, 0], [0.0, 1, 0], [1.0, 1, 0]])
+    assert geometric_median(square) == pytest.approx([0.5, 0.5, 0], abs=1e-6)
+    # the Fermat point of a triangle with all angles under 120 degrees: 120 degrees apart
+    tri = np.array([[0.0, 0, 0], [4.0, 0, 0], [1.0, 3, 0]])
+    q = geometric_median(tri)
+    u = (tri - q) / np.linalg.norm(tri - q, axis=1)[:, None]
+    for i, j in ((0, 1), (1, 2), (0, 2)):
+        assert u[i] @ u[j] == pytest.approx(-0.5, abs=1e-6)
+    # invariant under rotation and translation, unlike the coordinate-wise median
+    R = cv2.Rodrigues(np.array([0.3, -0.5, 0.9]))[0]
+    pts = np.random.default_rng(0).normal(size=(9, 3))
+    assert geometric_median(pts @ R.T + 2.0) == pytest.approx(geometric_median(pts) @ R.T + 2.0)
+
+
+def test_standing_median_replaces_the_moving_average_while_the_base_stands():
+    rng = np.random.default_rng(3)
+    base = np.array([0.45, 0.02, 0.895])
+    pts = [base + rng.normal(0.0, 0.004, 3) * (1, 1, 0) for _ in range(12)]
+    pts[8] = base + np.array([0.05, 0.0, 0.0])  # one far-off frame
+    measured = []
+    cfg = dataclasses.replace(ROBOT.tracking, median_while_standing=True)
+    tr = ObjectTracker(cfg, K, 0, 0.04, 0.025)
+    tr.start(base)
+    for p in pts[:3]:  # moving
+        measured.append(tr.update([(box_for(p), 0, 0.9)], T).measurement)
+    w = np.asarray(cfg.weights)
+    n = len(w)
+    for k, p in enumerate(pts[3:]):  # standing: 9 frames
+        upd = tr.update([(box_for(p), 0, 0.9)], T, standing=True)
+        measured.append(upd.measurement)
+        since = np.array(measured[3:])
+        if k + 1 < n:  # too few yet: the moving average over the newest n, as before
+            last = np.array((measured[::-1] + [base] * n)[:n])  # seeded with the expected
+            assert np.allclose(upd.estimate, (w[:, None] * last).sum(0) / w.sum())
+        else:  # the geometric median of every measurement since the base stopped
+            assert np.allclose(upd.estimate, geometric_median(since))
+    assert np.linalg.norm(upd.estimate - base) < 0.004  # the far-off frame does not pull it
+    assert np.linalg.norm(since.mean(axis=0) - base) > 0.005  # where the mean would go
+    assert tr.update([], T, standing=True).estimate == pytest.approx(geometric_median(since))
+    # the base moves again: back to the moving average of the newest measurements
+    upd = tr.update([(box_for(base), 0, 0.9)], T)
+    last = np.array([upd.measurement, *measured[::-1][: n - 1]])
+    assert np.allclose(upd.estimate, (w[:, None] * last).sum(0) / w.sum())
+    # off (the paper): standing changes nothing
+    tr0 = ObjectTracker(dataclasses.replace(cfg, median_while_standing=False), K, 0, 0.04, 0.025)
+    tr0.start(base)
+    for p in pts:
+        upd = tr0.update([(box_for(p), 0, 0.9)], T, standing=True)
+    last = np.array([tr0.measure(Detection(tuple(box_for(p)), 0), T) for p in pts[::-1][:n]])
+    assert np.allclose(upd.estimate, (w[:, None] * last).sum(0) / w.sum())
 
 
 def test_nearest_in_gate_is_taken_and_far_ones_rejected():

@@ -244,7 +244,9 @@ class VisualServo:
         upd = TrackUpdate(False, self.tracker.estimate)
         if seq.state in (State.SEARCH, State.MOVE, State.FINE_TUNE):
             upd = self.tracker.update(
-                detections or [], T_odom_camera(T_odom_base, grip, self.robot)
+                detections or [],
+                T_odom_camera(T_odom_base, grip, self.robot),
+                standing=seq.state == State.FINE_TUNE,
             )
         support = upd.estimate + self._to_support
         g_odom = gripper_target(support, self.task, self.normal_yaw, self.robot.targets)

@@ -204,6 +204,10 @@ class TrackingConfig:
     #: depth (m) of the labelled belt end and slide front behind their front face
     conveyor_depth: float = 0.0
     slide_depth: float = 0.0
+    #: while the base stands (FineTuneGripper), estimate the object as the geometric
+    #: median of every measurement taken since it stopped, once there are len(weights)
+    #: of them; False: the moving average throughout (the paper)
+    median_while_standing: bool = False
 
     def __post_init__(self):
         _positive("gate_m", self.gate_m)

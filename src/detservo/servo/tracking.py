@@ -16,6 +16,19 @@
    an accepted measurement either feeds the expected position (``on_miss="expected"``,
    the paper-era filter) or is skipped (``on_miss="skip"``), and the misses in a row are
    counted.
+5. Standing (``median_while_standing``, detservo's addition): while the base stands, the
+   object cannot move in the odometry frame (odometry drifts only while the base moves),
+   so the measurements since the base stopped, ``p_1 .. p_n``, are all of one fixed
+   point, and their geometric median
+
+       p = argmin_q sum_i |p_i - q|        (Weiszfeld's iteration, :func:`geometric_median`)
+
+   replaces the moving average once ``n`` reaches the number of weights. The gripper
+   still moves the camera, so the views differ along the way and so do their errors: a
+   detector's error grows and changes sign with range (RESULTS.md, the bench), and a
+   few frames are far off. The median, unlike the mean, is not pulled by such a tail,
+   and it uses every frame instead of the last five. The moving average keeps running
+   underneath and takes over when the base moves.
 """
 
 from __future__ import annotations
@@ -73,6 +86,22 @@ class MovingAverage:
         return (w[:, None] * pts).sum(axis=0) / w.sum()
 
 
+def geometric_median(points: np.ndarray, iterations: int = 50, tol: float = 1e-7) -> np.ndarray:
+    """The point minimising the sum of Euclidean distances to ``points`` (N, 3).
+
+    Weiszfeld's iteration from the coordinate-wise median: ``q <- sum_i w_i p_i / sum_i w_i``
+    with ``w_i = 1 / max(|p_i - q|, 1e-9)``, until ``q`` moves less than ``tol`` (m)."""
+    pts = np.asarray(points, dtype=np.float64)
+    q = np.median(pts, axis=0)
+    for _ in range(iterations):
+        w = 1.0 / np.maximum(np.linalg.norm(pts - q, axis=1), 1e-9)
+        q_next = (w[:, None] * pts).sum(axis=0) / w.sum()
+        if np.linalg.norm(q_next - q) < tol:
+            return q_next
+        q = q_next
+    return q
+
+
 @dataclass
 class TrackUpdate:
     """What one frame did to the track."""
@@ -118,6 +147,7 @@ class ObjectTracker:
         self.face_normal_yaw = face_normal_yaw
         self.face_depth = float(face_depth)
         self.filter = MovingAverage(cfg.weights)
+        self.standing: list[np.ndarray] | None = None  # measurements since the base stopped
         self.expected: np.ndarray | None = None
         self.missed_in_row = 0
         self.seen_in_row = 0
@@ -130,6 +160,7 @@ class ObjectTracker:
             raise DetservoError(f"expected position must be 3 finite numbers, got {e.tolist()}")
         self.expected = e
         self.filter.seed(e)
+        self.standing = None
         self.missed_in_row = 0
         self.seen_in_row = 0
 
@@ -137,6 +168,12 @@ class ObjectTracker:
     def estimate(self) -> np.ndarray:
         if self.expected is None:
             raise DetservoError("tracker not started (call start with the expected position)")
+        if (
+            self.cfg.median_while_standing
+            and self.standing is not None
+            and len(self.standing) >= len(self.cfg.weights)
+        ):
+            return geometric_median(np.array(self.standing))
         return self.filter.value
 
     def measure(self, det: Detection, T_odom_camera: np.ndarray) -> np.ndarray:
@@ -163,8 +200,13 @@ class ObjectTracker:
         )
         return (T_odom_camera @ np.append(p_cam, 1.0))[:3]
 
-    def update(self, detections, T_odom_camera: np.ndarray) -> TrackUpdate:
-        """Process one frame's detections (any class; others are ignored)."""
+    def update(self, detections, T_odom_camera: np.ndarray, standing: bool = False) -> TrackUpdate:
+        """Process one frame's detections (any class; others are ignored). ``standing``:
+        the base has not moved since the previous frame (step 5 of the module doc)."""
+        if not standing:
+            self.standing = None
+        elif self.standing is None:
+            self.standing = []
         centre = self.expected if self.cfg.gate_on == "expected" else self.estimate
         best, best_d = None, math.inf
         candidates, rejected, why = 0, 0, []
@@ -191,12 +233,14 @@ class ObjectTracker:
         self.total_rejected += rejected
         if best is not None and best_d <= self.cfg.gate_m:
             self.filter.push(best)
+            if self.standing is not None:
+                self.standing.append(best)
             self.missed_in_row = 0
             self.seen_in_row += 1
             self.total_seen += 1
             return TrackUpdate(
                 True,
-                self.filter.value,
+                self.estimate,
                 best,
                 0,
                 self.seen_in_row,
@@ -218,5 +262,5 @@ class ObjectTracker:
         else:
             reason = "no detection of the wanted class"
         return TrackUpdate(
-            False, self.filter.value, None, self.missed_in_row, 0, candidates, rejected, reason, why
+            False, self.estimate, None, self.missed_in_row, 0, candidates, rejected, reason, why
         )
