@@ -202,7 +202,7 @@ class ObjectTracker:
 
     def update(self, detections, T_odom_camera: np.ndarray, standing: bool = False) -> TrackUpdate:
         """Process one frame's detections (any class; others are ignored). ``standing``:
-        the base has not moved since the previous frame (step 5 of the module doc)."""
+        the base stands still (VisualServo passes it in FineTuneGripper; module doc step 5)."""
         if not standing:
             self.standing = None
         elif self.standing is None:
