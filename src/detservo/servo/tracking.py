@@ -148,6 +148,7 @@ class ObjectTracker:
         self.face_depth = float(face_depth)
         self.filter = MovingAverage(cfg.weights)
         self.standing: list[np.ndarray] | None = None  # measurements since the base stopped
+        self._standing_median: np.ndarray | None = None  # their median, once there are enough
         self.expected: np.ndarray | None = None
         self.missed_in_row = 0
         self.seen_in_row = 0
@@ -160,7 +161,7 @@ class ObjectTracker:
             raise DetservoError(f"expected position must be 3 finite numbers, got {e.tolist()}")
         self.expected = e
         self.filter.seed(e)
-        self.standing = None
+        self.standing, self._standing_median = None, None
         self.missed_in_row = 0
         self.seen_in_row = 0
 
@@ -168,12 +169,8 @@ class ObjectTracker:
     def estimate(self) -> np.ndarray:
         if self.expected is None:
             raise DetservoError("tracker not started (call start with the expected position)")
-        if (
-            self.cfg.median_while_standing
-            and self.standing is not None
-            and len(self.standing) >= len(self.cfg.weights)
-        ):
-            return geometric_median(np.array(self.standing))
+        if self._standing_median is not None:
+            return self._standing_median.copy()
         return self.filter.value
 
     def measure(self, det: Detection, T_odom_camera: np.ndarray) -> np.ndarray:
@@ -203,8 +200,8 @@ class ObjectTracker:
     def update(self, detections, T_odom_camera: np.ndarray, standing: bool = False) -> TrackUpdate:
         """Process one frame's detections (any class; others are ignored). ``standing``:
         the base stands still (VisualServo passes it in FineTuneGripper; module doc step 5)."""
-        if not standing:
-            self.standing = None
+        if not (standing and self.cfg.median_while_standing):
+            self.standing, self._standing_median = None, None
         elif self.standing is None:
             self.standing = []
         centre = self.expected if self.cfg.gate_on == "expected" else self.estimate
@@ -235,6 +232,8 @@ class ObjectTracker:
             self.filter.push(best)
             if self.standing is not None:
                 self.standing.append(best)
+                if len(self.standing) >= len(self.cfg.weights):
+                    self._standing_median = geometric_median(np.array(self.standing))
             self.missed_in_row = 0
             self.seen_in_row += 1
             self.total_seen += 1
