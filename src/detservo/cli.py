@@ -373,7 +373,11 @@ def train_cmd(
         str | None, typer.Option(help="torchvision detection model name (overrides the recipe).")
     ] = None,
     weights: Annotated[
-        str | None, typer.Option(help="coco | none | PATH (overrides the recipe).")
+        str | None,
+        typer.Option(
+            help="coco | none | a checkpoint (.pt) | an exported SSD model (.onnx, card beside "
+            "it) (overrides the recipe)."
+        ),
     ] = None,
     train: Annotated[
         str | None, typer.Option("--train", help="head | head+neck | all (overrides the recipe).")

@@ -72,6 +72,10 @@ class TrainResult:
     model: torch.nn.Module
 
 
+CALIBRATION_IMAGES = 32
+"""Training images on which an ONNX model's BatchNorm statistics are re-estimated."""
+
+
 def init_weights(
     model: torch.nn.Module, recipe: TrainRecipe, dataset: Dataset, explicit_train: bool
 ) -> str:
@@ -83,25 +87,68 @@ def init_weights(
         return (
             f"COCO weights ({len(copied)} tensors; class head re-initialised: {len(kept)} tensors)"
         )
+    if str(recipe.weights).lower().endswith(".onnx"):
+        return _init_from_onnx(model, recipe, dataset, explicit_train)
     ckpt = load_checkpoint(recipe.weights)
     if ckpt.get("spec"):
         theirs = [c["name"] for c in ckpt["spec"]["classes"]]
-        if theirs != dataset.class_names and not explicit_train:
-            raise DetservoError(
-                f"checkpoint classes {theirs} differ from the dataset's {dataset.class_names}; "
-                "pass --train head|head+neck|all to train a new class head",
-                where=recipe.weights,
-            )
-    theirs_anchors = (ckpt.get("recipe") or {}).get("anchor_scales")
-    ours_anchors = list(recipe.anchor_scales) if recipe.anchor_scales is not None else None
-    if ckpt.get("format") == FORMAT and theirs_anchors != ours_anchors:
-        raise DetservoError(
-            f"checkpoint was trained with anchor_scales {theirs_anchors}, the recipe has "
-            f"{ours_anchors}: its box head would decode against other anchors",
-            where=recipe.weights,
-        )
+        _check_classes(theirs, dataset, explicit_train, recipe.weights)
+    if ckpt.get("format") == FORMAT:
+        _check_anchors((ckpt.get("recipe") or {}).get("anchor_scales"), recipe, recipe.weights)
     copied, kept = adapt_state_dict(model, model_state(ckpt))
     return f"{recipe.weights} ({len(copied)} tensors copied, {len(kept)} re-initialised)"
+
+
+def _check_classes(theirs: list[str], dataset: Dataset, explicit_train: bool, where) -> None:
+    if theirs != dataset.class_names and not explicit_train:
+        raise DetservoError(
+            f"checkpoint classes {theirs} differ from the dataset's {dataset.class_names}; "
+            "pass --train head|head+neck|all to train a new class head",
+            where=where,
+        )
+
+
+def _check_anchors(theirs: list[float] | None, recipe: TrainRecipe, where) -> None:
+    ours = list(recipe.anchor_scales) if recipe.anchor_scales is not None else None
+    if theirs != ours:
+        raise DetservoError(
+            f"checkpoint was trained with anchor_scales {theirs}, the recipe has "
+            f"{ours}: its box head would decode against other anchors",
+            where=where,
+        )
+
+
+def _init_from_onnx(
+    model: torch.nn.Module, recipe: TrainRecipe, dataset: Dataset, explicit_train: bool
+) -> str:
+    """Weights from an exported ``ssd-raw`` model and its card
+    (:mod:`detservo.training.onnx_weights`), BatchNorm re-estimated on training images."""
+    from detservo.export.card import card_path, read_card
+    from detservo.training.onnx_weights import unfold_onnx
+
+    where = recipe.weights
+    card = read_card(card_path(where))
+    if card.get("model_name") != recipe.model:
+        raise DetservoError(
+            f"the model is a {card.get('model_name')}, the recipe trains a {recipe.model}",
+            where=where,
+        )
+    _check_classes([c["name"] for c in card["classes"]], dataset, explicit_train, where)
+    made_with = (card.get("provenance") or {}).get("recipe")
+    if made_with is not None:
+        _check_anchors(made_with.get("anchor_scales"), recipe, where)
+    if card["input"]["width"] != card["input"]["height"]:
+        raise DetservoError("only square-input SSD exports can be trained from", where=where)
+    source = build_model(
+        recipe.model, len(card["classes"]), int(card["input"]["width"]), recipe.anchor_scales
+    )
+    split = dataset["train"]
+    picks = np.unique(np.linspace(0, len(split) - 1, min(CALIBRATION_IMAGES, len(split))).round())
+    report = unfold_onnx(source, where, [split.read_image(int(i)) for i in picks])
+    copied, kept = adapt_state_dict(model, source.state_dict())
+    return (
+        f"{where} ({report.describe()}; {len(copied)} tensors copied, {len(kept)} re-initialised)"
+    )
 
 
 def _rng_state(generator: torch.Generator) -> dict:

@@ -50,7 +50,9 @@ class TrainRecipe:
     """Everything one training run needs besides the data (see training/README.md)."""
 
     model: str
-    weights: str = "coco"  # coco | none | path to a checkpoint or torchvision state dict
+    weights: str = (
+        "coco"  # coco | none | a checkpoint or torchvision state dict | an ssd-raw .onnx export
+    )
     train: TrainMode = "all"
     input_size: int = 320  # SSD: the fixed square input; R-CNN family: the shorter side
     anchor_scales: tuple[float, float] | None = None  # SSD only: default-box scale range

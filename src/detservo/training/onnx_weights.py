@@ -1,0 +1,237 @@
+"""Training weights back out of an exported ``ssd-raw`` model: fine-tune a shipped ONNX file.
+
+Export folds every BatchNorm into the convolution before it. For a convolution
+z = W x + b followed by BatchNorm with statistics (mu, s^2), scale g, shift beta and
+epsilon e, the graph holds
+
+    W' = W g / sqrt(s^2 + e)        b' = beta + (b - mu) g / sqrt(s^2 + e)
+
+and computes y = W' x + b'. The unfolded form is not unique: any statistics (m, v)
+with g = sqrt(v + e) and beta = b' + m give, in eval mode,
+
+    BN(W' x) = g (W' x - m) / sqrt(v + e) + beta = W' x + b'
+
+exactly. We choose (m, v) as the per-channel mean and (biased) variance of W' x over
+calibration images of the data about to be trained on. In train mode BatchNorm then
+normalises with batch statistics close to (m, v), so the first training step starts
+from the shipped model's function rather than from a rescaled one; on the calibration
+batch itself the train-mode and eval-mode outputs are equal.
+
+Convolutions are matched to the torchvision module they were exported from by their
+ONNX node name (``/backbone/features.0/features.0.1/block/block.0/block.0.0/Conv`` is
+``backbone.features.0.1.block.0.0``), checked by shape; every parameter of the model must
+be given by the graph. The rebuilt model is then held to the ONNX file: its decoded boxes
+and class scores on the calibration images must match onnxruntime's.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from detservo.errors import DetservoError
+
+BOX_TOL_PX = 0.05
+"""Largest decoded-box difference (input pixels) allowed between rebuilt model and ONNX."""
+SCORE_TOL = 1e-4
+"""Largest class-probability difference allowed between rebuilt model and ONNX."""
+
+
+@dataclass
+class Unfolded:
+    """What :func:`unfold_onnx` rebuilt: counts and the parity it reached."""
+
+    convolutions: int
+    batchnorms: int
+    images: int
+    max_box_diff_px: float
+    max_score_diff: float
+
+    def describe(self) -> str:
+        return (
+            f"{self.convolutions} convolutions, {self.batchnorms} BatchNorm layers unfolded "
+            f"on {self.images} images; against the ONNX graph: boxes within "
+            f"{self.max_box_diff_px:.2g} px, scores within {self.max_score_diff:.2g}"
+        )
+
+
+def module_path(node_name: str) -> str:
+    """Torch module path of an exported node: each scope either names a child or extends
+    the previous scope's dotted name (``features.0`` -> ``features.0.1``)."""
+    scopes = [s for s in node_name.split("/")[:-1] if s]
+    path: list[str] = []
+    for s in scopes:
+        if path and s.startswith(path[-1] + "."):
+            path[-1] = s
+        else:
+            path.append(s)
+    return ".".join(path)
+
+
+def _following_batchnorm(model: torch.nn.Module, conv_path: str):
+    """The BatchNorm right after the convolution at ``conv_path`` in its Sequential, or None."""
+    parent_path, _, index = conv_path.rpartition(".")
+    if not index.isdigit():
+        return None, None
+    parent = model.get_submodule(parent_path) if parent_path else model
+    if not isinstance(parent, torch.nn.Sequential) or int(index) + 1 >= len(parent):
+        return None, None
+    nxt = parent[int(index) + 1]
+    if isinstance(nxt, torch.nn.modules.batchnorm._BatchNorm):
+        return nxt, f"{parent_path}.{int(index) + 1}"
+    return None, None
+
+
+def _conv_tensors(graph, where: Path) -> list[tuple[str, np.ndarray, np.ndarray | None]]:
+    from onnx import numpy_helper
+
+    init = {t.name: numpy_helper.to_array(t) for t in graph.initializer}
+    for node in graph.node:  # weights exported as Constant nodes instead of initializers
+        if node.op_type == "Constant" and node.output and node.output[0] not in init:
+            for a in node.attribute:
+                if a.name == "value":
+                    init[node.output[0]] = numpy_helper.to_array(a.t)
+    convs = []
+    for node in graph.node:
+        if node.op_type != "Conv":
+            continue
+        if len(node.input) < 2 or node.input[1] not in init:
+            raise DetservoError(f"Conv node {node.name} has no constant weight", where=where)
+        bias = init.get(node.input[2]) if len(node.input) > 2 else None
+        convs.append((node.name, init[node.input[1]], bias))
+    return convs
+
+
+def _calibration_input(frames: Sequence[np.ndarray], onnx_model) -> np.ndarray:
+    return np.concatenate([onnx_model.preprocess(f, "RGB") for f in frames])
+
+
+def unfold_onnx(
+    model: torch.nn.Module, onnx_path: str | Path, frames: Sequence[np.ndarray]
+) -> Unfolded:
+    """Load the weights of the ``ssd-raw`` export ``onnx_path`` into ``model`` (built with the
+    card's model name, class count, input size and anchors), BatchNorm unfolded on the RGB
+    uint8 ``frames`` (module docstring). Raises DetservoError naming the file on any mismatch."""
+    import onnx
+
+    from detservo.export.graph import SSDRawGraph
+    from detservo.export.runtime import OnnxModel
+
+    onnx_path = Path(onnx_path)
+    runtime = OnnxModel(onnx_path, score_threshold=0.0)  # checks the file against its card
+    if runtime.graph != "ssd-raw":
+        raise DetservoError(
+            f"only ssd-raw (SSD / SSDlite) exports can be trained from, not {runtime.graph!r}",
+            where=onnx_path,
+        )
+    if runtime.card.get("quantisation"):
+        raise DetservoError(
+            "an INT8 model cannot be trained from; use its fp32 export", where=onnx_path
+        )
+    if not frames:
+        raise DetservoError("no calibration images to unfold BatchNorm on", where=onnx_path)
+
+    state = model.state_dict()
+    given: set[str] = set()
+    folded: list[tuple[str, torch.nn.Module, torch.Tensor]] = []  # (path, BN, b')
+    convs = _conv_tensors(onnx.load(str(onnx_path)).graph, onnx_path)
+    for node_name, weight, bias in convs:
+        path = module_path(node_name)
+        try:
+            conv = model.get_submodule(path)
+        except AttributeError:
+            conv = None
+        if not isinstance(conv, torch.nn.Conv2d):
+            raise DetservoError(
+                f"Conv node {node_name} maps to {path!r}, not a convolution of "
+                f"{type(model).__name__}",
+                where=onnx_path,
+            )
+        if tuple(conv.weight.shape) != weight.shape:
+            raise DetservoError(
+                f"{path}: weight shape {weight.shape} in the graph, {tuple(conv.weight.shape)} "
+                "in the model (another class count or architecture?)",
+                where=onnx_path,
+            )
+        state[f"{path}.weight"] = torch.from_numpy(weight.copy())
+        given.add(f"{path}.weight")
+        bn, bn_path = _following_batchnorm(model, path)
+        b = torch.from_numpy(bias.copy()) if bias is not None else torch.zeros(weight.shape[0])
+        if bn is not None:
+            if conv.bias is not None:
+                raise DetservoError(
+                    f"{path}: a biased convolution before BatchNorm", where=onnx_path
+                )
+            folded.append((bn_path, bn, b))
+            given.update(
+                f"{bn_path}.{k}" for k in ("weight", "bias", "running_mean", "running_var")
+            )
+        elif conv.bias is not None:
+            state[f"{path}.bias"] = b
+            given.add(f"{path}.bias")
+        elif bias is not None and np.any(bias != 0):
+            raise DetservoError(f"{path}: the graph has a bias the model lacks", where=onnx_path)
+    missing = [k for k, _ in model.named_parameters() if k not in given]
+    if missing:
+        raise DetservoError(
+            f"the graph gives no value for {len(missing)} parameters ({missing[0]}, ...)",
+            where=onnx_path,
+        )
+    # identity BatchNorm (mean 0, variance 1 - e, scale 1, shift b'): the folded network
+    for bn_path, bn, b in folded:
+        state[f"{bn_path}.weight"] = torch.ones_like(b)
+        state[f"{bn_path}.bias"] = b
+        state[f"{bn_path}.running_mean"] = torch.zeros_like(b)
+        state[f"{bn_path}.running_var"] = torch.full_like(b, 1.0 - bn.eps)
+    model.load_state_dict(state)
+
+    x = torch.from_numpy(_calibration_input(frames, runtime))
+    was_training = model.training
+    graph = SSDRawGraph(model.eval(), runtime.height, runtime.width)
+    moments: dict[str, list[torch.Tensor]] = {p: [] for p, _, _ in folded}
+
+    def record(path):  # per channel: count, sum, sum of squares of the BatchNorm input
+        def hook(_module, inputs):
+            z = inputs[0].detach().double()
+            count = torch.full((z.shape[1],), z.numel() / z.shape[1], dtype=torch.float64)
+            moments[path].append(torch.stack([count, z.sum((0, 2, 3)), (z * z).sum((0, 2, 3))]))
+
+        return hook
+
+    hooks = [bn.register_forward_pre_hook(record(p)) for p, bn, _ in folded]
+    try:
+        with torch.no_grad():
+            for chunk in torch.split(x, 8):
+                graph(chunk)
+    finally:
+        for hk in hooks:
+            hk.remove()
+    for bn_path, bn, b in folded:
+        n, s1, s2 = torch.stack(moments[bn_path]).sum(0)
+        mean = s1 / n
+        var = (s2 / n - mean * mean).clamp_min(0.0)
+        state[f"{bn_path}.running_mean"] = mean.float()
+        state[f"{bn_path}.running_var"] = var.float()
+        state[f"{bn_path}.weight"] = (var + bn.eps).sqrt().float()
+        state[f"{bn_path}.bias"] = (b.double() + mean).float()
+    model.load_state_dict(state)
+
+    with torch.no_grad():
+        boxes, scores = zip(*(graph(chunk[None]) for chunk in x), strict=True)
+    box_diff = score_diff = 0.0
+    for i, chunk in enumerate(x.numpy()):
+        ob, os_ = runtime.run_graph(chunk[None])[:2]
+        box_diff = max(box_diff, float(np.abs(boxes[i].numpy() - ob).max()))
+        score_diff = max(score_diff, float(np.abs(scores[i].numpy() - os_).max()))
+    if box_diff > BOX_TOL_PX or score_diff > SCORE_TOL:
+        raise DetservoError(
+            f"the rebuilt model does not reproduce the graph (boxes differ by {box_diff:.3g} px, "
+            f"scores by {score_diff:.3g}; allowed {BOX_TOL_PX} px, {SCORE_TOL})",
+            where=onnx_path,
+        )
+    model.train(was_training)
+    return Unfolded(len(convs), len(folded), len(frames), box_diff, score_diff)
