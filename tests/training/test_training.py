@@ -78,6 +78,21 @@ def test_head_training_freezes_backbone_and_its_batchnorm():
     )
 
 
+def test_frozen_batchnorm_keeps_running_statistics_and_trains_the_rest(tiny, tmp_path):
+    def stats(model):
+        return {k: v.clone() for k, v in model.state_dict().items() if "running_" in k}
+
+    start = stats(build_model(SSD, 3, 320))  # mean 0, variance 1 at initialisation
+    frozen = train(
+        tiny, recipe(epochs=1, batchnorm="frozen"), tmp_path / "f", max_steps_per_epoch=2
+    ).model.state_dict()
+    assert all(torch.equal(start[k], frozen[k]) for k in start)
+    scale = "backbone.features.0.0.1.weight"  # the first BatchNorm's affine scale, 1 at start
+    assert not torch.equal(frozen[scale], torch.ones_like(frozen[scale]))
+    trained = train(tiny, recipe(epochs=1), tmp_path / "t", max_steps_per_epoch=2).model
+    assert any(not torch.equal(start[k], v) for k, v in stats(trained).items())
+
+
 def test_adapt_head_from_other_class_count(tmp_path):
     torch.manual_seed(1)
     donor = build_model(SSD, 5, 320)

@@ -233,6 +233,12 @@ class Trainer:
         else:
             self.weights_note = init_weights(self.model, recipe, self.dataset, explicit_train)
         self.frozen = apply_freeze(self.model, recipe.train)
+        if recipe.batchnorm == "frozen":  # kept in eval mode and not re-estimated, as frozen parts
+            self.frozen += [
+                m
+                for m in self.model.modules()
+                if isinstance(m, torch.nn.modules.batchnorm._BatchNorm)
+            ]
         if recipe.channels_last:
             self.model = self.model.to(memory_format=torch.channels_last)
         self.model.to(ctx.device)

@@ -50,9 +50,7 @@ class TrainRecipe:
     """Everything one training run needs besides the data (see training/README.md)."""
 
     model: str
-    weights: str = (
-        "coco"  # coco | none | a checkpoint or torchvision state dict | an ssd-raw .onnx export
-    )
+    weights: str = "coco"  # coco | none | a checkpoint or state dict | an ssd-raw .onnx export
     train: TrainMode = "all"
     input_size: int = 320  # SSD: the fixed square input; R-CNN family: the shorter side
     anchor_scales: tuple[float, float] | None = None  # SSD only: default-box scale range
@@ -65,6 +63,9 @@ class TrainRecipe:
     val_every: int = 1  # validate every N epochs (and after the last)
     bn_batches: int = (
         16  # training batches that re-estimate BatchNorm statistics before validating (0: off)
+    )
+    batchnorm: Literal["train", "frozen"] = (
+        "train"  # frozen: every BatchNorm keeps its running statistics (affine still trained)
     )
     precision: Literal["fp32", "bf16", "auto"] = (
         "auto"  # auto: bf16 autocast on CPU with AMX, AMP on CUDA
