@@ -106,38 +106,19 @@ def _conv_tensors(graph, where: Path) -> list[tuple[str, np.ndarray, np.ndarray 
     return convs
 
 
-def _calibration_input(frames: Sequence[np.ndarray], onnx_model) -> np.ndarray:
-    return np.concatenate([onnx_model.preprocess(f, "RGB") for f in frames])
+Folded = list[tuple[str, torch.nn.Module, torch.Tensor]]
+"""(module path, BatchNorm layer, folded bias b') of every convolution export folded."""
 
 
-def unfold_onnx(
-    model: torch.nn.Module, onnx_path: str | Path, frames: Sequence[np.ndarray]
-) -> Unfolded:
-    """Load the weights of the ``ssd-raw`` export ``onnx_path`` into ``model`` (built with the
-    card's model name, class count, input size and anchors), BatchNorm unfolded on the RGB
-    uint8 ``frames`` (module docstring). Raises DetservoError naming the file on any mismatch."""
+def load_folded_weights(model: torch.nn.Module, onnx_path: Path) -> tuple[int, Folded]:
+    """Copy every convolution's weight (and unfolded bias) of the graph into ``model``, with
+    each folded BatchNorm set to the identity and the folded bias b' as its shift; returns
+    the number of convolutions and the folded layers."""
     import onnx
-
-    from detservo.export.graph import SSDRawGraph
-    from detservo.export.runtime import OnnxModel
-
-    onnx_path = Path(onnx_path)
-    runtime = OnnxModel(onnx_path, score_threshold=0.0)  # checks the file against its card
-    if runtime.graph != "ssd-raw":
-        raise DetservoError(
-            f"only ssd-raw (SSD / SSDlite) exports can be trained from, not {runtime.graph!r}",
-            where=onnx_path,
-        )
-    if runtime.card.get("quantisation"):
-        raise DetservoError(
-            "an INT8 model cannot be trained from; use its fp32 export", where=onnx_path
-        )
-    if not frames:
-        raise DetservoError("no calibration images to unfold BatchNorm on", where=onnx_path)
 
     state = model.state_dict()
     given: set[str] = set()
-    folded: list[tuple[str, torch.nn.Module, torch.Tensor]] = []  # (path, BN, b')
+    folded: Folded = []
     convs = _conv_tensors(onnx.load(str(onnx_path)).graph, onnx_path)
     for node_name, weight, bias in convs:
         path = module_path(node_name)
@@ -167,9 +148,12 @@ def unfold_onnx(
                     f"{path}: a biased convolution before BatchNorm", where=onnx_path
                 )
             folded.append((bn_path, bn, b))
-            given.update(
-                f"{bn_path}.{k}" for k in ("weight", "bias", "running_mean", "running_var")
-            )
+            # identity (mean 0, variance 1 - e, scale 1) with shift b': the folded network
+            state[f"{bn_path}.weight"] = torch.ones_like(b)
+            state[f"{bn_path}.bias"] = b
+            state[f"{bn_path}.running_mean"] = torch.zeros_like(b)
+            state[f"{bn_path}.running_var"] = torch.full_like(b, 1.0 - bn.eps)
+            given.update(f"{bn_path}.{k}" for k in ("weight", "bias"))
         elif conv.bias is not None:
             state[f"{path}.bias"] = b
             given.add(f"{path}.bias")
@@ -181,17 +165,14 @@ def unfold_onnx(
             f"the graph gives no value for {len(missing)} parameters ({missing[0]}, ...)",
             where=onnx_path,
         )
-    # identity BatchNorm (mean 0, variance 1 - e, scale 1, shift b'): the folded network
-    for bn_path, bn, b in folded:
-        state[f"{bn_path}.weight"] = torch.ones_like(b)
-        state[f"{bn_path}.bias"] = b
-        state[f"{bn_path}.running_mean"] = torch.zeros_like(b)
-        state[f"{bn_path}.running_var"] = torch.full_like(b, 1.0 - bn.eps)
     model.load_state_dict(state)
+    return len(convs), folded
 
-    x = torch.from_numpy(_calibration_input(frames, runtime))
-    was_training = model.training
-    graph = SSDRawGraph(model.eval(), runtime.height, runtime.width)
+
+@torch.no_grad()
+def unfold_batchnorm(graph: torch.nn.Module, x: torch.Tensor, folded: Folded) -> None:
+    """Give each folded BatchNorm the mean m and variance v of its input over the inputs
+    ``x`` (N, 3, H, W), scale sqrt(v + e) and shift b' + m: the same function in eval mode."""
     moments: dict[str, list[torch.Tensor]] = {p: [] for p, _, _ in folded}
 
     def record(path):  # per channel: count, sum, sum of squares of the BatchNorm input
@@ -204,34 +185,67 @@ def unfold_onnx(
 
     hooks = [bn.register_forward_pre_hook(record(p)) for p, bn, _ in folded]
     try:
-        with torch.no_grad():
-            for chunk in torch.split(x, 8):
-                graph(chunk)
+        for chunk in torch.split(x, 8):
+            graph(chunk)
     finally:
         for hk in hooks:
             hk.remove()
-    for bn_path, bn, b in folded:
-        n, s1, s2 = torch.stack(moments[bn_path]).sum(0)
+    for path, bn, b in folded:
+        n, s1, s2 = torch.stack(moments[path]).sum(0)
         mean = s1 / n
         var = (s2 / n - mean * mean).clamp_min(0.0)
-        state[f"{bn_path}.running_mean"] = mean.float()
-        state[f"{bn_path}.running_var"] = var.float()
-        state[f"{bn_path}.weight"] = (var + bn.eps).sqrt().float()
-        state[f"{bn_path}.bias"] = (b.double() + mean).float()
-    model.load_state_dict(state)
+        bn.running_mean.copy_(mean)
+        bn.running_var.copy_(var)
+        bn.weight.copy_((var + bn.eps).sqrt())
+        bn.bias.copy_(b.double() + mean)
 
-    with torch.no_grad():
-        boxes, scores = zip(*(graph(chunk[None]) for chunk in x), strict=True)
+
+@torch.no_grad()
+def graph_difference(graph: torch.nn.Module, runtime, x: torch.Tensor) -> tuple[float, float]:
+    """Largest |box| (input pixels) and |score| difference of ``graph`` against onnxruntime
+    over the inputs ``x``, one image at a time."""
     box_diff = score_diff = 0.0
-    for i, chunk in enumerate(x.numpy()):
-        ob, os_ = runtime.run_graph(chunk[None])[:2]
-        box_diff = max(box_diff, float(np.abs(boxes[i].numpy() - ob).max()))
-        score_diff = max(score_diff, float(np.abs(scores[i].numpy() - os_).max()))
+    for chunk in x:
+        boxes, scores = graph(chunk[None])
+        ort_boxes, ort_scores = runtime.run_graph(chunk[None].numpy())[:2]
+        box_diff = max(box_diff, float(np.abs(boxes.numpy() - ort_boxes).max()))
+        score_diff = max(score_diff, float(np.abs(scores.numpy() - ort_scores).max()))
+    return box_diff, score_diff
+
+
+def unfold_onnx(
+    model: torch.nn.Module, onnx_path: str | Path, frames: Sequence[np.ndarray]
+) -> Unfolded:
+    """Load the weights of the ``ssd-raw`` export ``onnx_path`` into ``model`` (built with the
+    card's model name, class count, input size and anchors), BatchNorm unfolded on the RGB
+    uint8 ``frames`` (module docstring). Raises DetservoError naming the file on any mismatch."""
+    from detservo.export.graph import SSDRawGraph
+    from detservo.export.runtime import OnnxModel
+
+    onnx_path = Path(onnx_path)
+    runtime = OnnxModel(onnx_path, score_threshold=0.0)  # checks the file against its card
+    if runtime.graph != "ssd-raw":
+        raise DetservoError(
+            f"only ssd-raw (SSD / SSDlite) exports can be trained from, not {runtime.graph!r}",
+            where=onnx_path,
+        )
+    if runtime.card.get("quantisation"):
+        raise DetservoError(
+            "an INT8 model cannot be trained from; use its fp32 export", where=onnx_path
+        )
+    if not frames:
+        raise DetservoError("no calibration images to unfold BatchNorm on", where=onnx_path)
+    convolutions, folded = load_folded_weights(model, onnx_path)
+    x = torch.from_numpy(np.concatenate([runtime.preprocess(f, "RGB") for f in frames]))
+    was_training = model.training
+    graph = SSDRawGraph(model.eval(), runtime.height, runtime.width)
+    unfold_batchnorm(graph, x, folded)
+    box_diff, score_diff = graph_difference(graph, runtime, x)
+    model.train(was_training)
     if box_diff > BOX_TOL_PX or score_diff > SCORE_TOL:
         raise DetservoError(
             f"the rebuilt model does not reproduce the graph (boxes differ by {box_diff:.3g} px, "
             f"scores by {score_diff:.3g}; allowed {BOX_TOL_PX} px, {SCORE_TOL})",
             where=onnx_path,
         )
-    model.train(was_training)
-    return Unfolded(len(convs), len(folded), len(frames), box_diff, score_diff)
+    return Unfolded(convolutions, len(folded), len(frames), box_diff, score_diff)
