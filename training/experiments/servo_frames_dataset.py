@@ -9,7 +9,8 @@ as the synth renders are labelled, ``min_visibility`` 0.25) into a canonical dat
 as PNG. Attempt seeds are drawn with ``--seed`` (the bench's draws are 0 and 1, so the
 default 1000 gives other base, navigation and placement noise); whole attempts go to one
 split (80 / 10 / 10 by attempt), so near-identical neighbouring frames never straddle
-train and val.
+train and val. A frame byte-identical to one already written (the camera standing while
+the fingers close, or the same start pose in another draw) is skipped.
 
     python training/experiments/servo_frames_dataset.py --out datasets/rcll-servo-frames \
         --n 4000 --every 8
@@ -18,6 +19,7 @@ train and val.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import sys
 from pathlib import Path
 
@@ -48,9 +50,15 @@ class RecordingSimulation(Simulation):
     def detect(self):
         cam = self.robot.camera
         camera = Camera(
-            cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, cam.dist,
+            cam.width,
+            cam.height,
+            cam.fx,
+            cam.fy,
+            cam.cx,
+            cam.cy,
+            cam.dist,
             T_world_camera=self.camera_pose(),
-        )  # fmt: skip
+        )
         res = render(self.world, camera)
         if self.seen % self.every == 0:
             self.kept.append((res.rgb, compute_labels(res, self.world, MIN_VISIBILITY)))
@@ -78,7 +86,7 @@ def main(argv=None) -> int:
         for name in args.protocols:
             proto = load_protocol(name)
             jobs += [(proto, a) for a in attempts(proto, seed=draw)]
-        if len(jobs) * 20 >= args.n:  # about 20 frames an attempt at --every 8
+        if len(jobs) * 10 >= args.n:  # about 37 frames an attempt at --every 8
             break
     base = DatasetSpec.load(SPEC)
     spec = DatasetSpec(
@@ -92,19 +100,32 @@ def main(argv=None) -> int:
             "every": args.every,
         },
     )
-    written = 0
+    written, skipped, seen = 0, 0, set()
     with DatasetWriter(args.out, spec) as writer, make_progress() as progress:
         task = progress.add_task("frames", total=args.n)
         for k, (proto, a) in enumerate(jobs):
             sim = RecordingSimulation(
-                a.task, a.start, layout=proto.layout, robot=robot, cfg=cfg, seed=a.seed,
-                detector="oracle", method="vs", start_index=a.start_index, every=args.every,
-            )  # fmt: skip
+                a.task,
+                a.start,
+                layout=proto.layout,
+                robot=robot,
+                cfg=cfg,
+                seed=a.seed,
+                detector="oracle",
+                method="vs",
+                start_index=a.start_index,
+                every=args.every,
+            )
             res = sim.run()
             split = split_of(k, args.seed)
             for j, (rgb, labels) in enumerate(sim.kept):
                 if written >= args.n:
                     break
+                digest = hashlib.sha256(rgb.tobytes()).digest()
+                if digest in seen:
+                    skipped += 1
+                    continue
+                seen.add(digest)
                 name = writer.reserve_name(f"{split}/{k:04d}_{j:03d}.png")
                 path = writer.images_dir / name
                 path.parent.mkdir(parents=True, exist_ok=True)
@@ -117,15 +138,23 @@ def main(argv=None) -> int:
                     np.array([lab.box for lab in labels], float).reshape(-1, 4),
                     np.array([lab.class_id for lab in labels], np.int64),
                     record_extra={
-                        "servo": {"protocol": proto.name, "task": a.task, "seed": a.seed,
-                                  "frame": j * args.every, "outcome": res.outcome},
-                    },  # fmt: skip
+                        "servo": {
+                            "protocol": proto.name,
+                            "task": a.task,
+                            "seed": a.seed,
+                            "frame": j * args.every,
+                            "outcome": res.outcome,
+                        },
+                    },
                 )
                 written += 1
                 progress.advance(task)
             if written >= args.n:
                 break
-    print(f"wrote {args.out}: {written} frames of {k + 1} attempts")
+    print(
+        f"wrote {args.out}: {written} frames of {k + 1} attempts "
+        f"({skipped} duplicate frames skipped)"
+    )
     return 0
 
 
