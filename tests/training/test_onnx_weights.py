@@ -112,6 +112,12 @@ def test_a_graph_of_another_shape_or_kind_is_refused(exported, toy_ds):
 
 def test_train_from_an_exported_model(exported, tiny, tmp_path):
     path, _ = exported
+    with pytest.raises(DetservoError, match="ONNX model not found"):
+        train(tiny, recipe(weights=str(tmp_path / "none.onnx")), tmp_path / "n")
+    path.with_suffix(".json").rename(tmp_path / "card.json")
+    with pytest.raises(DetservoError, match="model card not found"):
+        train(tiny, recipe(weights=str(path)), tmp_path / "c")
+    (tmp_path / "card.json").rename(path.with_suffix(".json"))
     run = tmp_path / "r"
     result = train(tiny, recipe(weights=str(path), epochs=1), run, max_steps_per_epoch=1)
     assert result.history

@@ -127,6 +127,8 @@ def _init_from_onnx(
     from detservo.training.onnx_weights import unfold_onnx
 
     where = recipe.weights
+    if not Path(where).is_file():
+        raise DetservoError("ONNX model not found", where=where)
     card = read_card(card_path(where))
     if card.get("model_name") != recipe.model:
         raise DetservoError(
