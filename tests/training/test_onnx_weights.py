@@ -125,7 +125,7 @@ def test_train_from_an_exported_model(exported, tiny, tmp_path):
     assert "70 BatchNorm layers unfolded" in start["weights"]
     spec = tiny / "dataset.yaml"
     spec.write_text(spec.read_text().replace("name: wedge", "name: cone"))
-    with pytest.raises(DetservoError, match="pass --train"):
+    with pytest.raises(DetservoError, match=r"model classes .* pass --train"):
         train(tiny, recipe(weights=str(path), epochs=1), tmp_path / "s", max_steps_per_epoch=1)
     with pytest.raises(DetservoError, match="anchor_scales"):
         card_file = path.with_suffix(".json")

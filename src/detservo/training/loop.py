@@ -99,10 +99,12 @@ def init_weights(
     return f"{recipe.weights} ({len(copied)} tensors copied, {len(kept)} re-initialised)"
 
 
-def _check_classes(theirs: list[str], dataset: Dataset, explicit_train: bool, where) -> None:
+def _check_classes(
+    theirs: list[str], dataset: Dataset, explicit_train: bool, where, source: str = "checkpoint"
+) -> None:
     if theirs != dataset.class_names and not explicit_train:
         raise DetservoError(
-            f"checkpoint classes {theirs} differ from the dataset's {dataset.class_names}; "
+            f"{source} classes {theirs} differ from the dataset's {dataset.class_names}; "
             "pass --train head|head+neck|all to train a new class head",
             where=where,
         )
@@ -135,7 +137,7 @@ def _init_from_onnx(
             f"the model is a {card.get('model_name')}, the recipe trains a {recipe.model}",
             where=where,
         )
-    _check_classes([c["name"] for c in card["classes"]], dataset, explicit_train, where)
+    _check_classes([c["name"] for c in card["classes"]], dataset, explicit_train, where, "model")
     made_with = (card.get("provenance") or {}).get("recipe")
     if made_with is not None:
         _check_anchors(made_with.get("anchor_scales"), recipe, where)
