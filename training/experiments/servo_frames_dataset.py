@@ -28,10 +28,8 @@ import numpy as np
 
 from detservo.datasets.canonical import DatasetWriter
 from detservo.datasets.spec import DatasetSpec
-from detservo.geometry.camera import Camera
 from detservo.progress import make_progress
 from detservo.scene.labels import compute_labels
-from detservo.scene.render import render
 from detservo.servo.benchmark import attempts, bench_config, load_protocol
 from detservo.servo.robot import load_robot
 from detservo.servo.sim import Simulation
@@ -47,23 +45,12 @@ class RecordingSimulation(Simulation):
         super().__init__(*args, **kwargs)
         self.every, self.seen, self.kept = every, 0, []
 
-    def detect(self):
-        cam = self.robot.camera
-        camera = Camera(
-            cam.width,
-            cam.height,
-            cam.fx,
-            cam.fy,
-            cam.cx,
-            cam.cy,
-            cam.dist,
-            T_world_camera=self.camera_pose(),
-        )
-        res = render(self.world, camera)
+    def render_frame(self):
+        res = super().render_frame()
         if self.seen % self.every == 0:
             self.kept.append((res.rgb, compute_labels(res, self.world, MIN_VISIBILITY)))
         self.seen += 1
-        return self.oracle.from_render(res), res.rgb
+        return res
 
 
 def split_of(k: int, seed: int) -> str:
@@ -81,10 +68,10 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     robot = load_robot()
     cfg = bench_config(render=True)
+    protocols = [load_protocol(name) for name in args.protocols]
     jobs = []
     for draw in range(args.seed, args.seed + 1000):
-        for name in args.protocols:
-            proto = load_protocol(name)
+        for proto in protocols:
             jobs += [(proto, a) for a in attempts(proto, seed=draw)]
         if len(jobs) * 10 >= args.n:  # about 37 frames an attempt at --every 8
             break

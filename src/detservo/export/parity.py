@@ -59,10 +59,15 @@ def _unmatched_ok(d: RawDetections, i: int, floor: float, cap_edge: float | None
     return int(tied.sum()) > 1
 
 
+def raw_difference(a: list[np.ndarray], b: list[np.ndarray]) -> tuple[float, float]:
+    """Largest |difference| of two raw ssd graph outputs: boxes (A, 4) in input pixels,
+    scores (A, C)."""
+    return float(np.abs(a[0] - b[0]).max()), float(np.abs(a[1] - b[1]).max())
+
+
 def compare_raw(a: list[np.ndarray], b: list[np.ndarray], where: str) -> tuple[float, float]:
     """Raw ssd graph outputs (boxes (A, 4) input pixels, scores (A, C)) within the tolerances."""
-    box = float(np.abs(a[0] - b[0]).max())
-    score = float(np.abs(a[1] - b[1]).max())
+    box, score = raw_difference(a, b)
     if box > BOX_TOL or score > SCORE_TOL:
         raise ParityError(
             f"parity failed: raw graph outputs differ by {box:.3g} px / {score:.3g} in score",

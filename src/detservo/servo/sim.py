@@ -287,18 +287,28 @@ class Simulation:
     def camera_pose(self) -> np.ndarray:
         return T_odom_camera(self.base.pose, self.grip.position, self.robot)
 
-    def detect(self):
-        """Detections of the frame at the true camera pose; (dets, rgb or None)."""
-        T = self.camera_pose()
-        if not self.render_frames:
-            return self.oracle.analytic(T), None
+    def render_frame(self):
+        """The scene rendered from the true camera pose (a ``scene.render.RenderResult``)."""
         from detservo.scene.render import render
 
         cam = self.robot.camera
         camera = Camera(
-            cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, cam.dist, T_world_camera=T
+            cam.width,
+            cam.height,
+            cam.fx,
+            cam.fy,
+            cam.cx,
+            cam.cy,
+            cam.dist,
+            T_world_camera=self.camera_pose(),
         )
-        res = render(self.world, camera)
+        return render(self.world, camera)
+
+    def detect(self):
+        """Detections of the frame at the true camera pose; (dets, rgb or None)."""
+        if not self.render_frames:
+            return self.oracle.analytic(self.camera_pose()), None
+        res = self.render_frame()
         if self.model is not None:
             return list(self.model(res.rgb)), res.rgb
         return self.oracle.from_render(res), res.rgb

@@ -18,18 +18,14 @@ from collections.abc import Iterable
 
 import torch
 
-from detservo.training.freeze import train_mode
+from detservo.training.freeze import batchnorm_layers, train_mode
 
 
 def trainable_batchnorms(
     model: torch.nn.Module, frozen: list[torch.nn.Module]
 ) -> list[torch.nn.Module]:
     frozen_ids = {id(m) for f in frozen for m in f.modules()}
-    return [
-        m
-        for m in model.modules()
-        if isinstance(m, torch.nn.modules.batchnorm._BatchNorm) and id(m) not in frozen_ids
-    ]
+    return [m for m in batchnorm_layers(model) if id(m) not in frozen_ids]
 
 
 @torch.no_grad()

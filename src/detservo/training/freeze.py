@@ -36,6 +36,11 @@ def parts(model: torch.nn.Module) -> dict[str, list[torch.nn.Module]]:
     raise DetservoError(f"do not know the parts of {type(model).__name__}")
 
 
+def batchnorm_layers(module: torch.nn.Module) -> list[torch.nn.Module]:
+    """Every BatchNorm layer in ``module`` (itself included)."""
+    return [m for m in module.modules() if isinstance(m, torch.nn.modules.batchnorm._BatchNorm)]
+
+
 def frozen_modules(model: torch.nn.Module, mode: str) -> list[torch.nn.Module]:
     p = parts(model)
     if mode == "all":
@@ -60,6 +65,5 @@ def train_mode(model: torch.nn.Module, frozen: list[torch.nn.Module]) -> None:
     """``model.train()``, but frozen parts' BatchNorm layers keep using their running stats."""
     model.train()
     for m in frozen:
-        for sub in m.modules():
-            if isinstance(sub, torch.nn.modules.batchnorm._BatchNorm):
-                sub.eval()
+        for bn in batchnorm_layers(m):
+            bn.eval()

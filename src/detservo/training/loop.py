@@ -37,7 +37,7 @@ from detservo.training.checkpoint import (
     save_checkpoint,
 )
 from detservo.training.data import DetectionDataset, check_split_for_training, collate
-from detservo.training.freeze import apply_freeze, train_mode
+from detservo.training.freeze import apply_freeze, batchnorm_layers, train_mode
 from detservo.training.plots import plot_curves, plot_samples
 from detservo.training.precision import autocast_dtype
 from detservo.training.predict import predict_split
@@ -238,11 +238,7 @@ class Trainer:
             self.weights_note = init_weights(self.model, recipe, self.dataset, explicit_train)
         self.frozen = apply_freeze(self.model, recipe.train)
         if recipe.batchnorm == "frozen":  # kept in eval mode and not re-estimated, as frozen parts
-            self.frozen += [
-                m
-                for m in self.model.modules()
-                if isinstance(m, torch.nn.modules.batchnorm._BatchNorm)
-            ]
+            self.frozen += batchnorm_layers(self.model)
         if recipe.channels_last:
             self.model = self.model.to(memory_format=torch.channels_last)
         self.model.to(ctx.device)

@@ -90,11 +90,6 @@ def _conv_tensors(graph, where: Path) -> list[tuple[str, np.ndarray, np.ndarray 
     from onnx import numpy_helper
 
     init = {t.name: numpy_helper.to_array(t) for t in graph.initializer}
-    for node in graph.node:  # weights exported as Constant nodes instead of initializers
-        if node.op_type == "Constant" and node.output and node.output[0] not in init:
-            for a in node.attribute:
-                if a.name == "value":
-                    init[node.output[0]] = numpy_helper.to_array(a.t)
     convs = []
     for node in graph.node:
         if node.op_type != "Conv":
@@ -204,12 +199,13 @@ def unfold_batchnorm(graph: torch.nn.Module, x: torch.Tensor, folded: Folded) ->
 def graph_difference(graph: torch.nn.Module, runtime, x: torch.Tensor) -> tuple[float, float]:
     """Largest |box| (input pixels) and |score| difference of ``graph`` against onnxruntime
     over the inputs ``x``, one image at a time."""
+    from detservo.export.parity import raw_difference
+
     box_diff = score_diff = 0.0
     for chunk in x:
-        boxes, scores = graph(chunk[None])
-        ort_boxes, ort_scores = runtime.run_graph(chunk[None].numpy())[:2]
-        box_diff = max(box_diff, float(np.abs(boxes.numpy() - ort_boxes).max()))
-        score_diff = max(score_diff, float(np.abs(scores.numpy() - ort_scores).max()))
+        ours = [t.numpy() for t in graph(chunk[None])]
+        box, score = raw_difference(ours, runtime.run_graph(chunk[None].numpy()))
+        box_diff, score_diff = max(box_diff, box), max(score_diff, score)
     return box_diff, score_diff
 
 
