@@ -74,6 +74,8 @@ tracking:                     # section 6
   conveyor_depth: 0.03        # m, the belt-end label is the last 0.03 m of the belt (scene world)
   median_while_standing: true # detservo choice: while the base stands (fine-tune), the geometric
                               # median of every measurement since it stopped (false: the paper)
+  dither_px: 8                # px, detservo choice: fine-tune frame k goes to the detector shifted by the k-th
+                              # offset of (0,0), (d,0), (-d,0), (0,d), (0,-d) (0: never shifted; docs/SERVO.md section 2)
   slide_depth: 0.0            # m, the slide label's sides are hidden by the slide walls: seen as a flat face
 
 targets:                      # section 7

@@ -20,12 +20,29 @@ DOC = Path(__file__).resolve().parents[2] / "docs" / "SERVO.md"
 C_BS = (-1.5, 1.475, 0.0)
 
 
+class SilhouetteDetector:
+    """The detector for :meth:`SimRobot.camera_frame`: the box of the lit pixels. Counts
+    the frames that differ from the robot's last one (the servo's dither shifted them)."""
+
+    def __init__(self, robot):
+        self.robot, self.shifted = robot, 0
+
+    def __call__(self, frame):
+        self.shifted += not np.array_equal(frame, self.robot.last_frame)
+        ys, xs = np.nonzero(frame)
+        if xs.size == 0:
+            return []
+        return [((xs.min(), ys.min(), xs.max() + 1, ys.max() + 1), 0, 0.9)]
+
+
 class SimRobot:
-    """Ideal kinematics, navigation moving straight to its goal at 0.5 m/s."""
+    """Ideal kinematics, navigation moving straight to its goal at 0.5 m/s; its camera
+    frame is the object's projected bounding box lit on a black 640 x 480 image."""
 
     dt = 1 / 15
 
-    def __init__(self):
+    def __init__(self, oracle):
+        self.oracle = oracle
         self.cfg = load_robot()
         self.t = 0.0
         self.pose = np.array([-0.5, 0.5, math.pi])
@@ -47,7 +64,13 @@ class SimRobot:
         return self.grip.position
 
     def camera_frame(self):
-        return T_odom_camera(tuple(self.pose), self.grip.position, self.cfg)  # the "image"
+        frame = np.zeros((480, 640), np.uint8)
+        T = T_odom_camera(tuple(self.pose), self.grip.position, self.cfg)
+        for box, _, _ in self.oracle(T):
+            x1, y1, x2, y2 = np.clip(np.round(box), 0, [640, 480, 640, 480]).astype(int)
+            frame[y1:y2, x1:x2] = 255
+        self.last_frame = frame
+        return frame
 
     def nav_status(self):
         return "active"
@@ -84,11 +107,13 @@ class SimRobot:
 def test_driver_loop_in_docs_runs_to_done(capsys):
     text = DOC.read_text(encoding="utf-8")
     block = re.search(r"<!-- driver-loop:start -->\s*```python\n(.*?)```", text, re.S).group(1)
-    robot = SimRobot()
     x, y, _ = compose(C_BS, (-0.14, 0.0, 0.0))
-    oracle = Oracle(cylinder_world(np.array([x, y, 0.90])), 0, robot.cfg.camera.K, (640, 480))
-    env = {"robot": robot, "card_classes": RCLL_CLASSES, "my_detector": oracle}
+    K = load_robot().camera.K
+    robot = SimRobot(Oracle(cylinder_world(np.array([x, y, 0.90])), 0, K, (640, 480)))
+    detector = SilhouetteDetector(robot)
+    env = {"robot": robot, "card_classes": RCLL_CLASSES, "my_detector": detector}
     exec(compile(block, str(DOC), "exec"), env)
     assert env["out"].state == "Done"
     assert "close" in robot.fingers
+    assert detector.shifted > 0  # robotino.yaml dithers the fine-tune frames
     assert capsys.readouterr().out.startswith("Done pick finished")

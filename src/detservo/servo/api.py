@@ -43,6 +43,7 @@ from detservo.servo.controllers import (
     base_pose_error,
     clamp_base_velocity,
 )
+from detservo.servo.dither import dither_offset, shift_frame, unshift_detections
 from detservo.servo.kinematics import (
     T_odom_camera,
     clamp_travel,
@@ -60,7 +61,7 @@ from detservo.servo.targets import (
     gripper_target,
     search_pose,
 )
-from detservo.servo.tracking import ObjectTracker, TrackUpdate
+from detservo.servo.tracking import Detection, ObjectTracker, TrackUpdate
 
 NavStatus = Literal["active", "reached", "failed"]
 
@@ -189,6 +190,7 @@ class VisualServo:
         self._logged = 0
         self._nav_arrived = False
         self._scan_index = 0
+        self._dither_index = 0
 
     @property
     def transitions(self) -> list[Transition]:
@@ -210,6 +212,21 @@ class VisualServo:
         return self.seq
 
     # ------------------------------------------------------------------ cycle
+    def detect(self, frame: Any) -> list[Detection]:
+        """The detector's detections of ``frame``, in its pixels. In FineTune (the base
+        stands) with ``tracking.dither_px`` > 0, the frame is shifted by the next offset of
+        :data:`~detservo.servo.dither.DITHER_PATTERN` first and the boxes shifted back
+        (:mod:`detservo.servo.dither`), so the standing median sees the object at several
+        anchor-grid phases. Call it once per cycle, before :meth:`step` of that frame."""
+        if self.detector is None:
+            raise DetservoError("VisualServo has no detector to run on a frame")
+        d = self.robot.tracking.dither_px
+        if d == 0 or self.seq is None or self.seq.state != State.FINE_TUNE:
+            return [Detection.coerce(x) for x in self.detector(frame)]
+        dx, dy = dither_offset(self._dither_index, d)
+        self._dither_index += 1
+        return unshift_detections(self.detector(shift_frame(np.asarray(frame), dx, dy)), dx, dy)
+
     def step(
         self,
         t: float,
@@ -236,9 +253,7 @@ class VisualServo:
             return self._hold(t, "invalid odometry, gripper position or time: holding still")
         T_odom_base: Pose2 = (float(pose[0]), float(pose[1]), float(pose[2]))
         if detections is None and frame is not None:
-            if self.detector is None:
-                raise DetservoError("step got a frame but VisualServo has no detector")
-            detections = self.detector(frame)
+            detections = self.detect(frame)
 
         # the grasp is open loop: the tracker stops once it starts (the fingers hide the object)
         upd = TrackUpdate(False, self.tracker.estimate)

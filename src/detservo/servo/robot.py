@@ -208,9 +208,16 @@ class TrackingConfig:
     #: median of every measurement taken since it stopped, once there are len(weights)
     #: of them; False: the moving average throughout (the paper)
     median_while_standing: bool = False
+    #: while the base stands, frame k goes to the detector shifted by the k-th offset of
+    #: ``servo.dither.DITHER_PATTERN`` times this many pixels; 0: never shifted
+    dither_px: int = 0
 
     def __post_init__(self):
         _positive("gate_m", self.gate_m)
+        if not (isinstance(self.dither_px, int) and 0 <= self.dither_px < 64):
+            raise ValueError(
+                f"dither_px must be a whole number of pixels in [0, 64), got {self.dither_px!r}"
+            )
         if not self.weights or any(not (w >= 0) for w in self.weights) or sum(self.weights) <= 0:
             raise ValueError(f"weights must be >= 0 with a positive sum, got {self.weights}")
 

@@ -239,7 +239,7 @@ class Simulation:
         if method == "vs":
             # an exported model's card names its classes and sizes; the oracle's are the scene's
             classes = getattr(self.model, "classes", None) or RCLL_CLASSES
-            self.controller = VisualServo(self.robot, classes=classes)
+            self.controller = VisualServo(self.robot, classes=classes, detector=self.model)
         elif method == "open-loop":
             from detservo.servo.openloop import OpenLoopGrasp, load_baseline
 
@@ -310,7 +310,9 @@ class Simulation:
             return self.oracle.analytic(self.camera_pose()), None
         res = self.render_frame()
         if self.model is not None:
-            return list(self.model(res.rgb)), res.rgb
+            # the servo runs its own detector (it may dither the frame: servo.dither)
+            run = self.controller.detect if self.method == "vs" else self.model
+            return list(run(res.rgb)), res.rgb
         return self.oracle.from_render(res), res.rgb
 
     def lidar_scan(self, lc) -> np.ndarray:
