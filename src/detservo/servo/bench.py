@@ -77,21 +77,41 @@ def run(quick: bool = False) -> list[PerfRow]:
     return rows
 
 
-def _closed_loop_rate(detector, render: bool, cycles: int, repeats: int) -> float:
+def _closed_loop_rate(detector, render: bool, cycles: int, repeats: int, replay: bool = False):
     """Frames/s of the simulator's cycle: (render +) detect + VisualServo.step + robot
     motion, over the first ``cycles`` cycles of pick:C-BS:output from start 6 (the set-up
-    of the world is not timed)."""
-    from detservo.servo.sim import SimConfig, Simulation
-
-    dt = 0.066
-    cfg = SimConfig(t_max=(cycles - 1) * dt + 1e-6, render=render)
-
+    of the world is not timed). ``replay``: the timed runs get the frames the untimed
+    first run rendered, cycle by cycle (the run is seeded, so it repeats itself: each
+    replayed frame's camera pose is checked against the one it was rendered at), which
+    leaves what a robot runs per frame: detect + control, and the simulated motion."""
     import statistics
     import time
 
+    from detservo.servo.sim import SimConfig, Simulation
+
+    class Recording(Simulation):
+        def render_frame(self):
+            res = super().render_frame()
+            frames.append((self.camera_pose(), res))
+            return res
+
+    class Replaying(Simulation):
+        _served = 0
+
+        def render_frame(self):
+            pose, res = frames[self._served]
+            if not np.allclose(pose, self.camera_pose(), atol=1e-9):
+                raise RuntimeError(f"replayed run left the recorded one at cycle {self._served}")
+            self._served += 1
+            return res
+
+    dt = 0.066
+    cfg = SimConfig(t_max=(cycles - 1) * dt + 1e-6, render=render)
+    frames: list = []
     times = []
     for k in range(repeats + 1):  # the first run warms up (render caches, ONNX session)
-        sim = Simulation("pick:C-BS:output", (-2.5, 1.5, 0.0), cfg=cfg, seed=0, detector=detector)
+        cls = (Replaying if k else Recording) if replay else Simulation
+        sim = cls("pick:C-BS:output", (-2.5, 1.5, 0.0), cfg=cfg, seed=0, detector=detector)
         t0 = time.perf_counter()
         n = len(sim.run().trace)
         if k:
@@ -140,6 +160,19 @@ def closed_loop_rows(quick: bool = False) -> list[PerfRow]:
                     "frames/s",
                     threads,
                     f"render + ONNX detect ({threads} onnxruntime threads) + control; " + note,
+                )
+            )
+        for threads in (1, 2):
+            det = Detector(model, colour="RGB", threads=threads)
+            rows.append(
+                PerfRow(
+                    "servo",
+                    f"closed loop, exported model {os.path.basename(model)}, frames replayed",
+                    _closed_loop_rate(det, True, cycles, repeats, replay=True),
+                    "frames/s",
+                    threads,
+                    f"ONNX detect ({threads} onnxruntime threads) + control + robot on the "
+                    "frames a first run rendered (no render: the robot's share); " + note,
                 )
             )
     return rows
