@@ -150,29 +150,18 @@ def closed_loop_rows(quick: bool = False) -> list[PerfRow]:
     if os.path.isfile(model):
         from detservo.servo.detector import Detector
 
-        for threads in (1, 2):
-            det = Detector(model, colour="RGB", threads=threads)
-            rows.append(
-                PerfRow(
-                    "servo",
-                    f"closed loop, exported model {os.path.basename(model)}",
-                    _closed_loop_rate(det, True, cycles, repeats),
-                    "frames/s",
-                    threads,
-                    f"render + ONNX detect ({threads} onnxruntime threads) + control; " + note,
+        name = f"closed loop, exported model {os.path.basename(model)}"
+        for replay in (False, True):
+            for threads in (1, 2):
+                det = Detector(model, colour="RGB", threads=threads)
+                detect = f"ONNX detect ({threads} onnxruntime threads)"
+                how = (
+                    f"{detect} + control + robot on the frames a first run rendered "
+                    "(no render: the robot's share); "
+                    if replay
+                    else f"render + {detect} + control; "
                 )
-            )
-        for threads in (1, 2):
-            det = Detector(model, colour="RGB", threads=threads)
-            rows.append(
-                PerfRow(
-                    "servo",
-                    f"closed loop, exported model {os.path.basename(model)}, frames replayed",
-                    _closed_loop_rate(det, True, cycles, repeats, replay=True),
-                    "frames/s",
-                    threads,
-                    f"ONNX detect ({threads} onnxruntime threads) + control + robot on the "
-                    "frames a first run rendered (no render: the robot's share); " + note,
-                )
-            )
+                rate = _closed_loop_rate(det, True, cycles, repeats, replay=replay)
+                label = name + (", frames replayed" if replay else "")
+                rows.append(PerfRow("servo", label, rate, "frames/s", threads, how + note))
     return rows
