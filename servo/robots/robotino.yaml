@@ -85,6 +85,8 @@ targets:                      # section 7
   put_into_machine: 0.02      # m, puts shift into the machine
   base_offset: 0.28           # m, base target behind the gripper target along the face normal
   search_distance: 0.665      # m, search pose from the machine centre along the face normal
+  min_base_clearance: 0.01    # m, detservo choice: the base target moves back along the normal to keep
+                              # this from the machine's footprint (a belt pick leaves about 0.02 m)
 
 sequencing:                   # section 10
   search_min_seen: 3          # frames in a row ("more than 2")

@@ -57,6 +57,7 @@ from detservo.servo.targets import (
     MachineGeometry,
     Task,
     base_target,
+    clear_of_machine,
     expected_position,
     gripper_target,
     search_pose,
@@ -265,7 +266,13 @@ class VisualServo:
             )
         support = upd.estimate + self._to_support
         g_odom = gripper_target(support, self.task, self.normal_yaw, self.robot.targets)
-        b_target = base_target(g_odom, self.normal_yaw, self.robot.targets)
+        b_target = clear_of_machine(
+            base_target(g_odom, self.normal_yaw, self.robot.targets),
+            self.T_odom_machine,
+            self.robot.base.drive.radius,
+            self.geometry.footprint,
+            self.robot.targets.min_base_clearance,
+        )
         g_axes = gripper_axes_for(point_in_base(T_odom_base, g_odom), self.robot)
 
         self._nav_arrived = nav_status == "reached"

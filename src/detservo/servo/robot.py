@@ -232,6 +232,15 @@ class TargetOffsetsConfig:
     put_into_machine: float
     base_offset: float
     search_distance: float
+    #: the base target is moved back along the face normal until the base keeps this
+    #: clearance (m) from the machine's footprint (0: never moved)
+    min_base_clearance: float = 0.0
+
+    def __post_init__(self):
+        if not (0.0 <= self.min_base_clearance < 0.2):
+            raise ValueError(
+                f"min_base_clearance must be in [0, 0.2) m, got {self.min_base_clearance!r}"
+            )
 
 
 @dataclass(frozen=True)

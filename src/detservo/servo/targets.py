@@ -18,7 +18,9 @@ The robot approaches a face along its inward normal ``n`` (``machine_yaw + pi`` 
 input face, ``machine_yaw`` for the output face). With ``p`` the support point (odom):
 
     gripper target   g = p + (0, 0, dz) + d_in n          (dz, d_in from the task; d_in only for puts)
-    base target      (g_xy - base_offset n, yaw(n))       (facing the face)
+    base target      (g_xy - base_offset n, yaw(n))       (facing the face), moved back
+                     along -n if the base would come nearer the machine than
+                     min_base_clearance (:func:`clear_of_machine`)
     search pose      (c + o m + search_distance (-n), yaw(n)), c the machine centre,
                      m the face's lateral axis, o the support point's lateral offset.
 
@@ -36,6 +38,7 @@ import numpy as np
 
 from detservo.errors import DetservoError
 from detservo.geometry.planar import Pose2, compose, wrap_angle
+from detservo.servo.collision import base_clearance
 from detservo.servo.robot import TargetOffsetsConfig
 
 Action = Literal["pick", "put"]
@@ -141,6 +144,37 @@ def base_target(g_odom, normal_yaw: float, off: TargetOffsetsConfig) -> Pose2:
         float(g[1] - off.base_offset * s),
         float(wrap_angle(normal_yaw)),
     )
+
+
+def clear_of_machine(
+    b_target: Pose2,
+    T_odom_machine: Pose2,
+    radius: float,
+    footprint: tuple[float, float],
+    min_clearance: float,
+) -> Pose2:
+    """The base target moved back along its own heading ``u = (cos yaw, sin yaw)`` (the
+    face's inward normal) until the base disc of ``radius`` keeps ``min_clearance`` (m)
+    from the machine's rectangle (:func:`~detservo.servo.collision.base_clearance`):
+
+        b' = b - s u,   s = the least s >= 0 with clearance(b - s u) >= min_clearance
+
+    The clearance is a distance, so it grows by at most the step: stepping back by the
+    deficit never overshoots, and repeating it converges from below. Facing a face it
+    grows one for one, and one step lands on it; near a corner it grows slower, and the
+    step repeats (to 1e-9 m, at most 64 times).
+    ``min_clearance`` 0 returns the target unchanged. The gripper target is not moved: the
+    gripper's x axis reaches the rest of the way."""
+    if min_clearance <= 0.0:
+        return b_target
+    x, y, yaw = b_target
+    c, s = math.cos(yaw), math.sin(yaw)
+    for _ in range(64):
+        deficit = min_clearance - base_clearance((x, y, yaw), radius, T_odom_machine, footprint)
+        if deficit <= 1e-9:
+            break
+        x, y = x - deficit * c, y - deficit * s
+    return (x, y, yaw)
 
 
 def search_pose(
