@@ -22,52 +22,51 @@ import argparse
 import json
 from pathlib import Path
 
-import cv2
 import numpy as np
-from rich.progress import track
+from box_width_study import best_match  # this folder: the same box match
 
-from detservo.export.runtime import OnnxModel
-from detservo.servo.dither import shift_frame
+from detservo.datasets.imageio import read_rgb
+from detservo.export.runtime import OnnxModel, box_iou_one
+from detservo.progress import track
+from detservo.servo.dither import DITHER_PATTERN, dither_offset, shift_frame
 
 WIDTH_BINS = ((0, 40), (40, 80), (80, None))  # px of the true box's width
 VARIANTS = ("plain", "mirror", "shift4", "mirror+shift4")
 
 
-def iou(a, b) -> float:
-    x1, y1 = max(a[0], b[0]), max(a[1], b[1])
-    x2, y2 = min(a[2], b[2]), min(a[3], b[3])
-    inter = max(0.0, x2 - x1) * max(0.0, y2 - y1)
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
-
-
 def views(model: OnnxModel, rgb: np.ndarray, s: int) -> dict:
-    """Boxes (frame pixels, xyxy), class ids of each view, mapped back to the frame."""
-
-    def run(img):
-        d = model(np.ascontiguousarray(img))
-        return list(zip(d.boxes, d.class_ids, strict=True))
-
+    """``(boxes (N, 4) xyxy, class ids (N,))`` of each view, mapped back to the frame's
+    pixels: "plain", "mirror", and the servo's dither offsets other than the centre."""
     w = rgb.shape[1]
-    out = {"plain": run(rgb)}
-    out["mirror"] = [(np.array([w - b[2], b[1], w - b[0], b[3]]), c) for b, c in run(rgb[:, ::-1])]
-    for dx, dy in ((s, 0), (-s, 0), (0, s), (0, -s)):
-        back = np.array([dx, dy, dx, dy])
-        out[(dx, dy)] = [(b - back, c) for b, c in run(shift_frame(rgb, dx, dy))]
+    d = model(rgb)
+    out = {"plain": (d.boxes, d.class_ids)}
+    d = model(np.ascontiguousarray(rgb[:, ::-1]))
+    out["mirror"] = (
+        np.c_[w - d.boxes[:, 2], d.boxes[:, 1], w - d.boxes[:, 0], d.boxes[:, 3]],
+        d.class_ids,
+    )
+    for k in range(1, len(DITHER_PATTERN)):
+        dx, dy = dither_offset(k, s)
+        d = model(shift_frame(rgb, dx, dy))
+        out[(dx, dy)] = (d.boxes - np.array([dx, dy, dx, dy]), d.class_ids)
     return out
 
 
 def fuse(base, others):
+    """Each base box averaged (coordinate mean) with the same class's best-overlapping
+    box (IoU > 0.5) of each other view."""
+    boxes, class_ids = base
     fused = []
-    for b, c in base:
+    for b, c in zip(boxes, class_ids, strict=True):
         group = [b]
-        for view in others:
-            match = [(iou(b, ob), ob) for ob, oc in view if oc == c]
-            match = [m for m in match if m[0] > 0.5]
-            if match:
-                group.append(max(match, key=lambda m: m[0])[1])
-        fused.append((np.mean(group, axis=0), c))
-    return fused
+        for view_boxes, view_ids in others:
+            cand = view_boxes[view_ids == c]
+            if len(cand):
+                ious = box_iou_one(b, cand)
+                if ious.max() > 0.5:
+                    group.append(cand[int(np.argmax(ious))])
+        fused.append(np.mean(group, axis=0))
+    return np.array(fused).reshape(-1, 4), class_ids
 
 
 def width_errors(data: Path, splits, model: OnnxModel, s: int) -> list[dict]:
@@ -77,9 +76,8 @@ def width_errors(data: Path, splits, model: OnnxModel, s: int) -> list[dict]:
         by_image: dict[int, list] = {}
         for a in ann["annotations"]:
             by_image.setdefault(a["image_id"], []).append(a)
-        for im in track(ann["images"], description=f"{split} frames"):
-            bgr = cv2.imread(str(data / "images" / im["file_name"]))
-            v = views(model, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), s)
+        for im in track(ann["images"], f"{split} frames"):
+            v = views(model, read_rgb(data / "images" / im["file_name"]), s)
             shifts = [v[k] for k in v if isinstance(k, tuple)]
             fused = {
                 "plain": v["plain"],
@@ -89,15 +87,10 @@ def width_errors(data: Path, splits, model: OnnxModel, s: int) -> list[dict]:
             }
             for a in by_image.get(im["id"], []):
                 x, y, w, h = a["bbox"]
-                g = (x, y, x + w, y + h)
                 row = {"class_id": a["category_id"], "true_width": w}
-                for name, dets in fused.items():
-                    best = max(
-                        ((iou(g, b), b) for b, c in dets if c == a["category_id"]),
-                        key=lambda m: m[0],
-                        default=(0.0, None),
-                    )
-                    row[name] = None if best[0] < 0.3 else float((best[1][2] - best[1][0]) / w - 1)
+                for name, (boxes, class_ids) in fused.items():
+                    b = best_match(boxes, class_ids, (x, y, x + w, y + h), a["category_id"])
+                    row[name] = None if b is None else float((b[2] - b[0]) / w - 1)
                 rows.append(row)
     return rows
 
