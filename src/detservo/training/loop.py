@@ -28,6 +28,11 @@ from detservo.datasets.canonical import Dataset, load
 from detservo.errors import DetservoError
 from detservo.evaluation.metrics import evaluate
 from detservo.training import distributed
+from detservo.training.backbone_transfer import (
+    has_fpn_body,
+    is_ssdlite_state,
+    ssdlite_backbone_as_fpn_body,
+)
 from detservo.training.batchnorm import recalibrate_batchnorm
 from detservo.training.checkpoint import (
     FORMAT,
@@ -47,6 +52,7 @@ from detservo.training.registry import (
     build_model,
     coco_state_dict,
     set_inference_limits,
+    set_roi_samples,
 )
 from detservo.training.schedule import learning_rate
 
@@ -95,8 +101,18 @@ def init_weights(
         _check_classes(theirs, dataset, explicit_train, recipe.weights)
     if ckpt.get("format") == FORMAT:
         _check_anchors((ckpt.get("recipe") or {}).get("anchor_scales"), recipe, recipe.weights)
-    copied, kept = adapt_state_dict(model, model_state(ckpt))
+    copied, kept = _fit_state(model, model_state(ckpt))
     return f"{recipe.weights} ({len(copied)} tensors copied, {len(kept)} re-initialised)"
+
+
+def _fit_state(
+    model: torch.nn.Module, state: dict[str, torch.Tensor]
+) -> tuple[list[str], list[str]]:
+    """``adapt_state_dict``, with an SSDlite backbone renamed first when ``model`` is an
+    R-CNN with an FPN body (:mod:`detservo.training.backbone_transfer`)."""
+    if has_fpn_body(model) and is_ssdlite_state(state):
+        state = ssdlite_backbone_as_fpn_body(state, model)
+    return adapt_state_dict(model, state)
 
 
 def _check_classes(
@@ -132,27 +148,33 @@ def _init_from_onnx(
     if not Path(where).is_file():
         raise DetservoError("ONNX model not found", where=where)
     card = read_card(card_path(where))
-    if card.get("model_name") != recipe.model:
+    source_name = str(card.get("model_name"))
+    backbone_only = source_name != recipe.model
+    if backbone_only and not (source_name.startswith("ssdlite") and has_fpn_body(model)):
         raise DetservoError(
-            f"the model is a {card.get('model_name')}, the recipe trains a {recipe.model}",
+            f"the model is a {source_name}, the recipe trains a {recipe.model} "
+            "(an SSDlite export gives its backbone only to an R-CNN with an FPN body)",
             where=where,
         )
     _check_classes([c["name"] for c in card["classes"]], dataset, explicit_train, where, "model")
-    made_with = (card.get("provenance") or {}).get("recipe")
-    if made_with is not None:
+    made_with = (card.get("provenance") or {}).get("recipe") or {}
+    if not backbone_only:
         _check_anchors(made_with.get("anchor_scales"), recipe, where)
     if card["input"]["width"] != card["input"]["height"]:
         raise DetservoError("only square-input SSD exports can be trained from", where=where)
+    anchor_scales = made_with.get("anchor_scales") if backbone_only else recipe.anchor_scales
     source = build_model(
-        recipe.model, len(card["classes"]), int(card["input"]["width"]), recipe.anchor_scales
+        source_name,
+        len(card["classes"]),
+        int(card["input"]["width"]),
+        tuple(anchor_scales) if anchor_scales else None,
     )
     split = dataset["train"]
     picks = np.unique(np.linspace(0, len(split) - 1, min(CALIBRATION_IMAGES, len(split))).round())
     report = unfold_onnx(source, where, [split.read_image(int(i)) for i in picks])
-    copied, kept = adapt_state_dict(model, source.state_dict())
-    return (
-        f"{where} ({report.describe()}; {len(copied)} tensors copied, {len(kept)} re-initialised)"
-    )
+    copied, kept = _fit_state(model, source.state_dict())
+    what = f"{source_name} backbone" if backbone_only else "tensors"
+    return f"{where} ({report.describe()}; {len(copied)} {what} copied, {len(kept)} re-initialised)"
 
 
 def _rng_state(generator: torch.Generator) -> dict:
@@ -231,6 +253,8 @@ class Trainer:
             recipe.model, len(self.names), recipe.input_size, recipe.anchor_scales
         )
         set_inference_limits(self.model, recipe.val_score_threshold, recipe.max_detections)
+        if recipe.roi_samples is not None:
+            set_roi_samples(self.model, recipe.roi_samples)
         if checkpoint:
             self.model.load_state_dict(checkpoint["model"])
             self.weights_note = f"resumed from {self.last_path}"

@@ -54,6 +54,7 @@ class TrainRecipe:
     train: TrainMode = "all"
     input_size: int = 320  # SSD: the fixed square input; R-CNN family: the shorter side
     anchor_scales: tuple[float, float] | None = None  # SSD only: default-box scale range
+    roi_samples: int | None = None  # R-CNN only: proposals per training image for the box head
     epochs: int = 10
     batch_size: int = 8
     optimizer: OptimizerConfig = field(default_factory=OptimizerConfig)
@@ -83,6 +84,8 @@ class TrainRecipe:
         for name in ("epochs", "batch_size", "input_size"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.roi_samples is not None and self.roi_samples < 1:
+            raise ValueError(f"roi_samples must be >= 1, got {self.roi_samples}")
 
     def replace(self, **changes: Any) -> TrainRecipe:
         return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})

@@ -123,6 +123,20 @@ def set_inference_limits(
     target.detections_per_img = max_detections
 
 
+def set_roi_samples(model: torch.nn.Module, samples: int) -> None:
+    """Proposals sampled per training image for an R-CNN's box head (torchvision: 512).
+
+    The box head's two fully connected layers take each sampled RoI's 7 x 7 x 256
+    pooled features, about 26 MFLOP per RoI forward; at 512 RoIs they cost several times
+    the MobileNetV3 backbone on a 640 x 480 frame. Inference is unaffected: it scores the
+    RPN's top proposals, not a sample.
+    """
+    roi_heads = getattr(model, "roi_heads", None)
+    if roi_heads is None:
+        raise DetservoError(f"roi_samples applies to R-CNN models only, not {type(model).__name__}")
+    roi_heads.fg_bg_sampler.batch_size_per_image = samples
+
+
 def coco_state_dict(name: str) -> dict[str, torch.Tensor]:
     """torchvision's COCO weights for ``name`` (downloaded once into the torch hub cache)."""
     weights = torchvision.models.get_model_weights(name).DEFAULT
