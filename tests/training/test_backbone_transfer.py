@@ -117,3 +117,16 @@ def test_roi_samples_sets_the_box_heads_sample_per_image():
         set_roi_samples(build_model(SSD, 3, 320), 16)
     with pytest.raises(ConfigError, match="roi_samples must be >= 1"):
         recipe(model=RCNN, roi_samples=0)
+
+
+def test_an_rcnn_starts_from_an_ssdlite_checkpoint(ssd_checkpoint, toy_ds):
+    from detservo.export.torch_model import load_torch_model
+
+    ssd, _ = load_torch_model(ssd_checkpoint)
+    rec = recipe(model=RCNN, input_size=96, weights=str(ssd_checkpoint))
+    rcnn = build_model(RCNN, 3, 96)
+    note = init_weights(rcnn, rec, load(toy_ds), explicit_train=False)
+    assert "260 tensors copied" in note
+    x = torch.randn(1, 3, 64, 96)
+    with torch.no_grad():
+        torch.testing.assert_close(_transferred_prefix(rcnn.eval())(x), ssd.backbone.features[0](x))

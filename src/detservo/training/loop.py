@@ -99,7 +99,7 @@ def init_weights(
     if ckpt.get("spec"):
         theirs = [c["name"] for c in ckpt["spec"]["classes"]]
         _check_classes(theirs, dataset, explicit_train, recipe.weights)
-    if ckpt.get("format") == FORMAT:
+    if ckpt.get("format") == FORMAT and ckpt.get("model_name") == recipe.model:
         _check_anchors((ckpt.get("recipe") or {}).get("anchor_scales"), recipe, recipe.weights)
     copied, kept = _fit_state(model, model_state(ckpt))
     return f"{recipe.weights} ({len(copied)} tensors copied, {len(kept)} re-initialised)"
