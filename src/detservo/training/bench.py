@@ -1,5 +1,8 @@
 """Training benchmarks: images/s of one optimiser step, both tiers, fp32 and bf16.
 
+Faster R-CNN is timed at torchvision's 512 RoIs per image for the box head and at the
+accurate recipe's 128 (``roi_samples``).
+
 Each row times full training steps (forward, loss, backward, SGD step) on a batch
 of random 640 x 480 images with 3 boxes each, after 2 warm-up steps; the value is
 batch / median step time over the repeats. Data loading is not included (the
@@ -13,14 +16,21 @@ import torch
 
 from detservo.perf import PerfRow, median_time
 from detservo.training.freeze import apply_freeze, train_mode
-from detservo.training.registry import build_model
+from detservo.training.registry import build_model, set_roi_samples
 
-TIERS = (("ssdlite320_mobilenet_v3_large", 320, 8), ("fasterrcnn_mobilenet_v3_large_fpn", 480, 4))
+TIERS = (
+    ("ssdlite320_mobilenet_v3_large", 320, 8, None),
+    ("fasterrcnn_mobilenet_v3_large_fpn", 480, 4, None),
+    ("fasterrcnn_mobilenet_v3_large_fpn", 480, 4, 128),
+)
+"""(model, input size, batch, box-head RoIs per image or None for the model's own)."""
 
 
-def _step_fn(name: str, size: int, batch: int, dtype: torch.dtype | None):
+def _step_fn(name: str, size: int, batch: int, dtype: torch.dtype | None, rois: int | None):
     torch.manual_seed(0)
     model = build_model(name, 3, size).to(memory_format=torch.channels_last)
+    if rois is not None:
+        set_roi_samples(model, rois)
     frozen = apply_freeze(model, "all")
     train_mode(model, frozen)
     opt = torch.optim.SGD(model.parameters(), lr=1e-3, momentum=0.9)
@@ -50,20 +60,21 @@ def run(quick: bool = False) -> list[PerfRow]:
     repeats = 2 if quick else 5
     rows = []
     tiers = TIERS[:1] if quick else TIERS
-    for name, size, batch in tiers:
-        for label, dtype in (("fp32", None), ("bf16", torch.bfloat16)):
-            t = median_time(_step_fn(name, size, batch, dtype), repeats=repeats, warmup=2)
+    for name, size, batch, rois in tiers:
+        for precision, dtype in (("fp32", None), ("bf16", torch.bfloat16)):
+            t = median_time(_step_fn(name, size, batch, dtype, rois), repeats=repeats, warmup=2)
             ips = batch / t
+            label = f"{name} {precision}" + (f" {rois} RoIs" if rois is not None else "")
             detail = (
                 f"batch {batch} of 640x480, input {size}, channels_last, median of {repeats} steps"
             )
             rows.append(
-                PerfRow("training", f"train step {name} {label}", ips, "images/s", threads, detail)
+                PerfRow("training", f"train step {label}", ips, "images/s", threads, detail)
             )
             rows.append(
                 PerfRow(
                     "training",
-                    f"epoch of 4000 images {name} {label}",
+                    f"epoch of 4000 images {label}",
                     4000 / ips,
                     "s",
                     threads,
