@@ -238,3 +238,35 @@ def test_accurate_tier_exports_with_parity_and_runs_on_any_frame_size(toy_ds, tm
     assert (
         b.boxes.min() >= 0 and b.boxes[:, [0, 2]].max() <= 320 and b.boxes[:, [1, 3]].max() <= 240
     )
+
+
+def test_rcnn_export_runs_on_a_frame_where_the_rpn_scores_everything_low(toy_ds, tmp_path):
+    """Objectness under torchvision's 0.05 floor for the MobileNetV3 R-CNNs everywhere: with
+    that floor the RPN passes no proposal and nothing is detected here (on the accurate
+    tier's export, onnxruntime failed on such a test frame: Reshape {0, 16} to {0, -1}, where
+    torch returned nothing); the registry's floor of 0 keeps the RPN's top proposals, so
+    the graph gives torch's detections."""
+    import torch
+
+    from detservo.export.onnx_export import export_checkpoint
+    from detservo.export.torch_model import load_torch_model, torch_detect
+    from detservo.training.registry import build_model, set_inference_limits
+
+    from .fixtures import TOY_CLASSES, save_toy_checkpoint
+
+    name = "fasterrcnn_mobilenet_v3_large_fpn"
+    torch.manual_seed(0)
+    model = build_model(name, len(TOY_CLASSES), 240)
+    with torch.no_grad():
+        model.rpn.head.cls_logits.weight.zero_()
+        model.rpn.head.cls_logits.bias.fill_(-6.0)  # objectness sigmoid(-6) = 0.0025
+    checkpoint = save_toy_checkpoint(tmp_path / "weights" / "best.pt", model, name, 240, toy_ds)
+    export_checkpoint(checkpoint, tmp_path / "low.onnx")
+    torch_model, _ = load_torch_model(checkpoint)
+    assert torch_model.rpn.score_thresh == 0.0
+    set_inference_limits(torch_model, 0.0, 100)
+    runtime = OnnxModel(tmp_path / "low.onnx", score_threshold=0.0)
+    frame = np.random.default_rng(6).integers(0, 256, (240, 320, 3), dtype=np.uint8)
+    a, b = torch_detect(torch_model, frame), runtime(frame)
+    n, box_diff, _ = compare_detections(a, b, 0.0, 100, "low-objectness frame")
+    assert n > 0 and box_diff < 0.01

@@ -85,6 +85,12 @@ def build_model(
     )
     if name.startswith("ssdlite320") and input_size != 320:
         _set_fixed_input(model, input_size)
+    if hasattr(model, "rpn"):
+        # torchvision's MobileNetV3 R-CNNs drop proposals under objectness 0.05. On a frame
+        # where none passes, torch returns no detections but the exported graph fails
+        # (onnxruntime cannot reshape the empty proposal set in the box decoder). 0.0 is
+        # torchvision's floor for its other R-CNNs; the top-k and NMS still bound the count.
+        model.rpn.score_thresh = 0.0
     if anchor_scales is not None:
         generator = getattr(model, "anchor_generator", None)
         if not isinstance(generator, DefaultBoxGenerator):
