@@ -206,6 +206,21 @@ def test_preprocessing_matches_torchvision_resize(exported):
         assert np.abs(x - ref).max() < 1e-5
 
 
+def _rcnn_against_torch(checkpoint, onnx_path, score, seed, what):
+    """Torch's and the runtime's detections over ``score`` on one seeded 320 x 240 noise
+    frame: (the torch model, the runtime's detections, matched count, max box difference)."""
+    from detservo.export.torch_model import load_torch_model, torch_detect
+    from detservo.training.registry import set_inference_limits
+
+    torch_model, _ = load_torch_model(checkpoint)
+    set_inference_limits(torch_model, score, 100)
+    runtime = OnnxModel(onnx_path, score_threshold=score)
+    frame = np.random.default_rng(seed).integers(0, 256, (240, 320, 3), dtype=np.uint8)
+    b = runtime(frame)
+    n, box_diff, _ = compare_detections(torch_detect(torch_model, frame), b, score, 100, what)
+    return torch_model, b, n, box_diff
+
+
 def test_accurate_tier_exports_with_parity_and_runs_on_any_frame_size(toy_ds, tmp_path):
     """The accurate tier (Faster R-CNN, torchvision's whole graph in ONNX): export checks
     parity on seeded noise frames at the graph's 640 x 480, and the runtime's stretch and
@@ -213,8 +228,7 @@ def test_accurate_tier_exports_with_parity_and_runs_on_any_frame_size(toy_ds, tm
     import torch
 
     from detservo.export.onnx_export import export_checkpoint
-    from detservo.export.torch_model import load_torch_model, torch_detect
-    from detservo.training.registry import build_model, set_inference_limits
+    from detservo.training.registry import build_model
 
     from .fixtures import TOY_CLASSES, save_toy_checkpoint
 
@@ -228,12 +242,9 @@ def test_accurate_tier_exports_with_parity_and_runs_on_any_frame_size(toy_ds, tm
     assert card["parity"]["detections_compared"] > 0
     assert card["parity"]["max_box_diff_px"] < 0.01  # same ops: far inside the 1 px tolerance
 
-    torch_model, _ = load_torch_model(checkpoint)
-    set_inference_limits(torch_model, 0.01, 100)
-    runtime = OnnxModel(tmp_path / "frcnn.onnx", score_threshold=0.01)
-    frame = np.random.default_rng(5).integers(0, 256, (240, 320, 3), dtype=np.uint8)
-    a, b = torch_detect(torch_model, frame), runtime(frame)
-    n, box_diff, _ = compare_detections(a, b, 0.01, 100, "320 x 240 noise frame")
+    _, b, n, box_diff = _rcnn_against_torch(
+        checkpoint, tmp_path / "frcnn.onnx", 0.01, 5, "320 x 240 noise frame"
+    )
     assert n > 0 and box_diff < 0.01
     assert (
         b.boxes.min() >= 0 and b.boxes[:, [0, 2]].max() <= 320 and b.boxes[:, [1, 3]].max() <= 240
@@ -249,8 +260,7 @@ def test_rcnn_export_runs_on_a_frame_where_the_rpn_scores_everything_low(toy_ds,
     import torch
 
     from detservo.export.onnx_export import export_checkpoint
-    from detservo.export.torch_model import load_torch_model, torch_detect
-    from detservo.training.registry import build_model, set_inference_limits
+    from detservo.training.registry import build_model
 
     from .fixtures import TOY_CLASSES, save_toy_checkpoint
 
@@ -262,11 +272,8 @@ def test_rcnn_export_runs_on_a_frame_where_the_rpn_scores_everything_low(toy_ds,
         model.rpn.head.cls_logits.bias.fill_(-6.0)  # objectness sigmoid(-6) = 0.0025
     checkpoint = save_toy_checkpoint(tmp_path / "weights" / "best.pt", model, name, 240, toy_ds)
     export_checkpoint(checkpoint, tmp_path / "low.onnx")
-    torch_model, _ = load_torch_model(checkpoint)
+    torch_model, _, n, box_diff = _rcnn_against_torch(
+        checkpoint, tmp_path / "low.onnx", 0.0, 6, "low-objectness frame"
+    )
     assert torch_model.rpn.score_thresh == 0.0
-    set_inference_limits(torch_model, 0.0, 100)
-    runtime = OnnxModel(tmp_path / "low.onnx", score_threshold=0.0)
-    frame = np.random.default_rng(6).integers(0, 256, (240, 320, 3), dtype=np.uint8)
-    a, b = torch_detect(torch_model, frame), runtime(frame)
-    n, box_diff, _ = compare_detections(a, b, 0.0, 100, "low-objectness frame")
     assert n > 0 and box_diff < 0.01

@@ -33,11 +33,6 @@ import torch
 _SSD_FEATURE = re.compile(r"^backbone\.features\.([01])\.(\d+)\.(.+)$")
 
 
-def is_ssdlite_state(state: dict[str, torch.Tensor]) -> bool:
-    """Whether ``state`` holds an SSD-style MobileNetV3 backbone (``backbone.features.0/1``)."""
-    return any(_SSD_FEATURE.match(k) for k in state)
-
-
 def has_fpn_body(model: torch.nn.Module) -> bool:
     backbone = getattr(model, "backbone", None)
     return hasattr(backbone, "body") and hasattr(backbone, "fpn")
@@ -54,7 +49,7 @@ def ssdlite_backbone_as_fpn_body(
     (see module), running variances shifted to ``model``'s BatchNorm epsilon.
 
     Only backbone tensors are returned: SSDlite's extra layers and head have no
-    counterpart in an R-CNN.
+    counterpart in an R-CNN. A state without SSDlite's backbone gives ``{}``.
     """
     first_part = [int(m[2]) for k in state if (m := _SSD_FEATURE.match(k)) and m[1] == "0"]
     if not first_part:

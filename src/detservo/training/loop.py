@@ -28,11 +28,7 @@ from detservo.datasets.canonical import Dataset, load
 from detservo.errors import DetservoError
 from detservo.evaluation.metrics import evaluate
 from detservo.training import distributed
-from detservo.training.backbone_transfer import (
-    has_fpn_body,
-    is_ssdlite_state,
-    ssdlite_backbone_as_fpn_body,
-)
+from detservo.training.backbone_transfer import has_fpn_body, ssdlite_backbone_as_fpn_body
 from detservo.training.batchnorm import recalibrate_batchnorm
 from detservo.training.checkpoint import (
     FORMAT,
@@ -110,8 +106,8 @@ def _fit_state(
 ) -> tuple[list[str], list[str]]:
     """``adapt_state_dict``, with an SSDlite backbone renamed first when ``model`` is an
     R-CNN with an FPN body (:mod:`detservo.training.backbone_transfer`)."""
-    if has_fpn_body(model) and is_ssdlite_state(state):
-        state = ssdlite_backbone_as_fpn_body(state, model)
+    if has_fpn_body(model):
+        state = ssdlite_backbone_as_fpn_body(state, model) or state
     return adapt_state_dict(model, state)
 
 
@@ -157,12 +153,15 @@ def _init_from_onnx(
             where=where,
         )
     _check_classes([c["name"] for c in card["classes"]], dataset, explicit_train, where, "model")
-    made_with = (card.get("provenance") or {}).get("recipe") or {}
-    if not backbone_only:
+    made_with = (card.get("provenance") or {}).get("recipe")
+    if made_with is not None and not backbone_only:
         _check_anchors(made_with.get("anchor_scales"), recipe, where)
     if card["input"]["width"] != card["input"]["height"]:
         raise DetservoError("only square-input SSD exports can be trained from", where=where)
-    anchor_scales = made_with.get("anchor_scales") if backbone_only else recipe.anchor_scales
+    # the source's own anchors: the unfolded graph is checked against the file's boxes
+    anchor_scales = (
+        (made_with or {}).get("anchor_scales") if backbone_only else recipe.anchor_scales
+    )
     source = build_model(
         source_name,
         len(card["classes"]),
