@@ -63,6 +63,12 @@ def test_the_floor_turns_with_the_machine():
 
 
 def closed_loop_clearance(floor: float) -> float:
+    return min(base_clearance(tuple(p), R, C_BS, FOOT) for p, _ in too_deep_loop(floor)[1])
+
+
+def too_deep_loop(floor: float):
+    """A pick at the base station whose workpiece stands 30 mm deeper than the belt spot;
+    returns the servo and its recorded (pose, gripper) states."""
     robot = load_robot()
     robot = dataclasses.replace(
         robot, targets=dataclasses.replace(robot.targets, min_base_clearance=floor)
@@ -74,9 +80,26 @@ def closed_loop_clearance(floor: float) -> float:
     x, y, _ = compose(C_BS, (-0.11, 0.0, 0.0))
     oracle = Oracle(cylinder_world(np.array([x, y, 0.90])), 0, robot.camera.K, (640, 480))
     _, states = run_loop(sv, oracle, (-2.3, 1.475, 0.0), t_max=25.0, record=True)
-    return min(base_clearance(tuple(p), R, C_BS, FOOT) for p, _ in states)
+    return sv, states
 
 
 def test_in_the_closed_loop_the_base_keeps_the_floor_off_the_machine():
     assert closed_loop_clearance(0.01) >= 0.01 - 1e-3
     assert closed_loop_clearance(0.0) < 0.0  # without it the base drives in
+
+
+def test_a_target_the_floor_leaves_out_of_reach_fails_at_the_fine_tune_timeout():
+    # the floor holds the base back from the too-deep workpiece and the x axis cannot make
+    # up the rest: Move cannot help, so the servo waits in FineTune, the gripper at the end
+    # of its x travel, and fails at the timeout, where it used to hand back to Move and
+    # return every cycle until the loop's time ran out
+    sv, states = too_deep_loop(0.01)
+    x_max = sv.robot.gripper.travel_max()[0]
+    assert states[-1][1][0] == pytest.approx(x_max, abs=1e-4)
+    to = [(tr.from_state, tr.to_state) for tr in sv.transitions]
+    assert ("FineTuneGripper", "MoveBaseAndGripper") not in to
+    assert to[-1] == ("FineTuneGripper", "Failed")
+    assert "out of the gripper's reach" in sv.transitions[-1].reason
+    entered = next(tr.t for tr in sv.transitions if tr.to_state == "FineTuneGripper")
+    timeout = sv.robot.sequencing.fine_tune_timeout_s
+    assert sv.transitions[-1].t == pytest.approx(entered + timeout, abs=0.1)

@@ -82,6 +82,31 @@ def test_out_of_reach_goes_back_to_move():
     assert s.log[-1].reason == "target out of the gripper's reach"
 
 
+def test_out_of_reach_with_the_base_at_its_target_waits_and_does_not_grasp():
+    # the clearance floor holds the base back: moving it cannot help, so no hand-back to
+    # Move (which would hand straight back, every cycle), and no grasp at the clamped target
+    s = TaskSequencer(CFG, "pick")
+    run(
+        s,
+        Observation(1.0, seen_in_row=3, near_search_pose=True),
+        Observation(1.5, base_at_target=True),
+    )
+    stuck = dict(gripper_in_reach=False, gripper_aligned=True, base_at_target=True)
+    assert run(s, Observation(2.0, **stuck), Observation(3.0, **stuck)) == State.FINE_TUNE
+    assert run(s, Observation(3.1, gripper_aligned=True, base_at_target=True)) == State.GRASP
+    s = TaskSequencer(CFG, "pick")
+    run(
+        s,
+        Observation(1.0, seen_in_row=3, near_search_pose=True),
+        Observation(1.5, base_at_target=True),
+    )
+    assert run(s, Observation(1.5 + CFG.fine_tune_timeout_s + 0.1, **stuck)) == State.FAILED
+    assert s.reason == (
+        f"target still out of the gripper's reach after {CFG.fine_tune_timeout_s:g} s, "
+        "the base at its target"
+    )
+
+
 def test_failures_with_reasons():
     s = TaskSequencer(CFG, "pick")
     assert run(s, Observation(0.5, nav_failed=True)) == State.FAILED

@@ -13,8 +13,13 @@ States and transitions (thresholds from :class:`~detservo.servo.robot.Sequencing
   -> ``FineTuneGripper`` when the base is inside tolerance on every axis;
   -> ``Search`` after more than ``move_max_missed`` misses in a row; -> ``Failed`` on timeout.
 - ``FineTuneGripper``: gripper servoed in x, y, z; base still. -> ``OpenLoopGrasp`` when
-  aligned; -> ``MoveBaseAndGripper`` when the target is out of the gripper's reach;
-  -> ``Search`` after more than ``fine_tune_max_missed`` misses; -> ``Failed`` on timeout.
+  aligned and in reach; -> ``MoveBaseAndGripper`` when the target is out of the gripper's
+  reach and the base is not at its target (moving it can help); -> ``Search`` after more
+  than ``fine_tune_max_missed`` misses; -> ``Failed`` on timeout. Out of reach with the
+  base at its target (the clearance floor holds it back, see
+  :func:`~detservo.servo.targets.clear_of_machine`), moving the base cannot help: the
+  gripper stays at the edge of its travel while the standing median settles, and the
+  timeout's reason says the target stayed out of reach.
 - ``OpenLoopGrasp``: steps ``down``, ``close`` (pick) or ``open`` (put), ``up``, ``home``,
   ``back_off``, each finished when its motion is done; -> ``Done`` after the last;
   -> ``Failed`` when a step times out.
@@ -154,14 +159,19 @@ class TaskSequencer:
         elif s == State.FINE_TUNE:
             if o.missed_in_row > c.fine_tune_max_missed:
                 self.go(State.SEARCH, o.t, f"target lost ({o.missed_in_row} misses in a row)")
-            elif not o.gripper_in_reach:
+            elif not o.gripper_in_reach and not o.base_at_target:
                 self.go(State.MOVE, o.t, "target out of the gripper's reach")
-            elif o.gripper_aligned:
+            elif o.gripper_aligned and o.gripper_in_reach:
                 self.go(State.GRASP, o.t, "gripper aligned with its target")
             elif dt > c.fine_tune_timeout_s:
-                self.go(
-                    State.FAILED, o.t, f"gripper not aligned within {c.fine_tune_timeout_s:g} s"
+                T = c.fine_tune_timeout_s
+                why = (
+                    f"gripper not aligned within {T:g} s"
+                    if o.gripper_in_reach
+                    else f"target still out of the gripper's reach after {T:g} s, "
+                    "the base at its target"
                 )
+                self.go(State.FAILED, o.t, why)
         elif s == State.GRASP:
             if o.step_done:
                 self.step_index += 1
