@@ -559,6 +559,14 @@ def export_cmd(
     calib: Annotated[
         Path | None, typer.Option(help="With --int8: folder of calibration images.")
     ] = None,
+    proposals: Annotated[
+        int | None,
+        typer.Option(
+            min=1,
+            help="R-CNN only: RPN proposals per image the graph keeps (default: the recipe's "
+            "'proposals', else torchvision's 1000); fewer run faster.",
+        ),
+    ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the card as JSON.")] = False,
 ):
     """Export a checkpoint to ONNX (opset 17, fixed input) with its card; fails unless the ONNX
@@ -572,7 +580,7 @@ def export_cmd(
 
     if int8 and calib is None:
         raise DetservoError("--int8 needs --calib DIR (images to calibrate on)")
-    card = export_checkpoint(checkpoint, out, samples=samples)
+    card = export_checkpoint(checkpoint, out, samples=samples, proposals=proposals)
     cards = [card]
     if int8:
         from detservo.export.quantize import quantize_export

@@ -277,3 +277,26 @@ def test_rcnn_export_runs_on_a_frame_where_the_rpn_scores_everything_low(toy_ds,
     )
     assert torch_model.rpn.score_thresh == 0.0
     assert n > 0 and box_diff < 0.01
+
+
+def test_rcnn_export_keeps_the_proposal_count_it_was_given(toy_ds, tmp_path):
+    """``export_checkpoint(..., proposals=N)``: the card records N and the graph matches torch
+    run with N proposals (the export's parity check), where the checkpoint's recipe leaves
+    torchvision's 1000."""
+    import torch
+
+    from detservo.export.onnx_export import export_checkpoint
+    from detservo.export.torch_model import load_torch_model
+    from detservo.training.registry import build_model, inference_proposals
+
+    from .fixtures import TOY_CLASSES, save_toy_checkpoint
+
+    name = "fasterrcnn_mobilenet_v3_large_fpn"
+    torch.manual_seed(0)
+    model = build_model(name, len(TOY_CLASSES), 240)
+    checkpoint = save_toy_checkpoint(tmp_path / "weights" / "best.pt", model, name, 240, toy_ds)
+    assert inference_proposals(load_torch_model(checkpoint)[0]) == 1000
+    card = export_checkpoint(checkpoint, tmp_path / "few.onnx", proposals=20)
+    assert card["postprocess"]["rpn_proposals"] == 20
+    assert card["parity"]["detections_compared"] > 0
+    assert card["parity"]["max_box_diff_px"] < 0.01

@@ -9,8 +9,9 @@ everything the robot needs to run the model and use its boxes:
   ``scale`` (pixel value x scale -> [0, 1]), ``resize`` (how a frame is brought to the
   input size), ``mean`` / ``std`` (applied inside the graph), ``normalisation_in_graph``;
 - ``classes``: in id order, ``name`` and physical ``width`` / ``height`` (metres, or null);
-- ``postprocess``: ``score_threshold`` (robot default), ``nms_iou``, ``topk_candidates``
-  and ``max_detections`` (per image);
+- ``postprocess``: ``score_threshold`` (robot default), ``nms_iou``, ``topk_candidates``,
+  ``max_detections`` (per image) and, for an R-CNN, ``rpn_proposals`` (per image, fixed in
+  the graph);
 - ``eval``: the evaluation figures once measured (else null); ``speed``: the
   export-time speed comparison; ``provenance``: checkpoint, recipe, data hash.
 

@@ -90,6 +90,8 @@ def graph_input_size(model, ck: dict[str, Any], frames: list[np.ndarray]) -> tup
 
 
 def build_card(ck, checkpoint, graph_kind, model, width, height, onnx_name) -> dict[str, Any]:
+    from detservo.training.registry import inference_proposals
+
     spec_classes = ck["spec"]["classes"]
     classes = [
         {"name": c["name"], "width": c.get("width"), "height": c.get("height")}
@@ -124,6 +126,7 @@ def build_card(ck, checkpoint, graph_kind, model, width, height, onnx_name) -> d
             "nms_iou": float(nms),
             "topk_candidates": int(getattr(model, "topk_candidates", 0)) or None,
             "max_detections": int(recipe.get("max_detections", 100)),
+            "rpn_proposals": inference_proposals(model),
             "where": "numpy (detservo.export.runtime)"
             if graph_kind == "ssd-raw"
             else "in the graph",
@@ -221,8 +224,11 @@ def export_checkpoint(
     out: str | Path,
     samples: str | Path | None = None,
     overwrite: bool = True,
+    proposals: int | None = None,
 ) -> dict[str, Any]:
-    """Export ``checkpoint`` to ``out`` (NAME.onnx) and its card NAME.json; returns the card."""
+    """Export ``checkpoint`` to ``out`` (NAME.onnx) and its card NAME.json; returns the card.
+    ``proposals`` (R-CNN only): the RPN proposals per image the graph keeps, in place of the
+    checkpoint recipe's (:func:`~detservo.training.registry.set_inference_limits`)."""
     import shutil
 
     from detservo.export.graph import is_ssd
@@ -233,7 +239,7 @@ def export_checkpoint(
         raise DetservoError("the output must be a .onnx path", where=out)
     if out.exists() and not overwrite:
         raise DetservoError("output exists", where=out)
-    model, ck = load_torch_model(checkpoint)
+    model, ck = load_torch_model(checkpoint, proposals=proposals)
     frames = sample_frames(samples)
     graph_kind = "ssd-raw" if is_ssd(model) else "torchvision-full"
     if graph_kind == "torchvision-full" and samples is None:

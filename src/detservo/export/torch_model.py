@@ -13,9 +13,14 @@ from detservo.export.runtime import RawDetections
 
 
 def load_torch_model(
-    checkpoint: str | Path, score_threshold: float | None = None, max_detections: int | None = None
+    checkpoint: str | Path,
+    score_threshold: float | None = None,
+    max_detections: int | None = None,
+    proposals: int | None = None,
 ) -> tuple[torch.nn.Module, dict[str, Any]]:
-    """The eval-mode model of a checkpoint (ours: model_name, num_classes, input_size, spec)."""
+    """The eval-mode model of a checkpoint (ours: model_name, num_classes, input_size, spec).
+    The limits default to the checkpoint's recipe (``proposals``: the recipe key of that name, R-CNN
+    only, see :func:`~detservo.training.registry.set_inference_limits`)."""
     from detservo.training.checkpoint import FORMAT, load_checkpoint, model_state
     from detservo.training.registry import build_model, set_inference_limits
 
@@ -39,6 +44,7 @@ def load_torch_model(
         model,
         recipe.get("val_score_threshold", 0.001) if score_threshold is None else score_threshold,
         recipe.get("max_detections", 100) if max_detections is None else max_detections,
+        recipe.get("proposals") if proposals is None else proposals,
     )
     return model, ck
 

@@ -251,7 +251,9 @@ class Trainer:
         self.model = build_model(
             recipe.model, len(self.names), recipe.input_size, recipe.anchor_scales
         )
-        set_inference_limits(self.model, recipe.val_score_threshold, recipe.max_detections)
+        set_inference_limits(
+            self.model, recipe.val_score_threshold, recipe.max_detections, recipe.proposals
+        )
         if recipe.roi_samples is not None:
             set_roi_samples(self.model, recipe.roi_samples)
         if checkpoint:

@@ -55,6 +55,7 @@ class TrainRecipe:
     input_size: int = 320  # SSD: the fixed square input; R-CNN family: the shorter side
     anchor_scales: tuple[float, float] | None = None  # SSD only: default-box scale range
     roi_samples: int | None = None  # R-CNN only: proposals per training image for the box head
+    proposals: int | None = None  # R-CNN only: RPN proposals per image at inference (1000)
     epochs: int = 10
     batch_size: int = 8
     optimizer: OptimizerConfig = field(default_factory=OptimizerConfig)
@@ -84,8 +85,9 @@ class TrainRecipe:
         for name in ("epochs", "batch_size", "input_size"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.roi_samples is not None and self.roi_samples < 1:
-            raise ValueError(f"roi_samples must be >= 1, got {self.roi_samples}")
+        for name in ("roi_samples", "proposals"):
+            if getattr(self, name) is not None and getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
 
     def replace(self, **changes: Any) -> TrainRecipe:
         return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})

@@ -121,12 +121,41 @@ def _set_fixed_input(model: torch.nn.Module, size: int) -> None:
 
 
 def set_inference_limits(
-    model: torch.nn.Module, score_threshold: float, max_detections: int
+    model: torch.nn.Module,
+    score_threshold: float,
+    max_detections: int,
+    proposals: int | None = None,
 ) -> None:
-    """The score floor and per-image detection cap the model applies at inference."""
+    """The score floor and per-image detection cap the model applies at inference, and for an
+    R-CNN the RPN proposals its box head scores per image (``proposals``; None keeps the
+    builder's: torchvision's 1000).
+
+    ``proposals`` N sets both of torchvision's test-time counts, as its low-resolution
+    MobileNetV3 builder does (150): the top N anchors per feature level before the RPN's
+    NMS, the top N boxes per image after it. The box head's two fully connected layers cost
+    about 26 MFLOP per proposal, so at 1000 proposals they outweigh the backbone on a
+    640 x 480 frame several times over; the cost falls in proportion to N.
+    """
     target = model.roi_heads if hasattr(model, "roi_heads") else model
     target.score_thresh = score_threshold
     target.detections_per_img = max_detections
+    if proposals is None:
+        return
+    rpn = getattr(model, "rpn", None)
+    if rpn is None:
+        raise DetservoError(
+            f"the proposal count applies to R-CNN models only, not {type(model).__name__}"
+        )
+    if proposals < 1:
+        raise DetservoError(f"the proposal count must be >= 1, got {proposals}")
+    rpn._pre_nms_top_n["testing"] = int(proposals)
+    rpn._post_nms_top_n["testing"] = int(proposals)
+
+
+def inference_proposals(model: torch.nn.Module) -> int | None:
+    """The RPN proposals an R-CNN keeps per image at inference (None for other models)."""
+    rpn = getattr(model, "rpn", None)
+    return None if rpn is None else int(rpn._post_nms_top_n["testing"])
 
 
 def set_roi_samples(model: torch.nn.Module, samples: int) -> None:
