@@ -19,8 +19,8 @@ def load_torch_model(
     proposals: int | None = None,
 ) -> tuple[torch.nn.Module, dict[str, Any]]:
     """The eval-mode model of a checkpoint (ours: model_name, num_classes, input_size, spec).
-    The limits default to the checkpoint's recipe (``proposals``: the recipe key of that name, R-CNN
-    only, see :func:`~detservo.training.registry.set_inference_limits`)."""
+    The limits default to the checkpoint's recipe (``proposals``: the recipe key of that
+    name, R-CNN only, see :func:`~detservo.training.registry.set_inference_limits`)."""
     from detservo.training.checkpoint import FORMAT, load_checkpoint, model_state
     from detservo.training.registry import build_model, set_inference_limits
 
