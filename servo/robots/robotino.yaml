@@ -104,6 +104,10 @@ sequencing:                   # section 10
   fine_tune_timeout_s: 10.0   # s, detservo choice
   grasp_step_timeout_s: 8.0   # s, detservo choice
   max_searches: 4             # detservo choice: Search entered more often: Failed
+  preposition_while_navigating: false  # true: once the target is seen on the way to the search pose,
+                              # the gripper heads for its pre-position (false: home; the paper). Off: on the
+                              # bench it saved 0.41 s of the mean but widened the picks' grasp error
+                              # (median 1.85 -> 2.63 mm, worst 6.43 -> 9.35 mm of the 10 allowed; RESULTS.md)
   search_scan:                # m, gripper (x, y) visited in turn at the search pose while the
     - [0.1, 0.0]              # target is not seen (z at home); detservo choice: forward
     - [0.1, 0.03]             # first (nearer, larger, lower in the image), then sideways

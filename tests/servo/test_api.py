@@ -15,6 +15,7 @@ from detservo.errors import DetservoError
 from detservo.geometry.planar import compose
 from detservo.servo.api import ObjectClass, VisualServo
 from detservo.servo.kinematics import T_odom_camera, end_effector_in_base
+from detservo.servo.robot import load_robot
 from detservo.servo.sequencing import State
 
 from .servo_loop import Oracle, box_corners_world, cylinder_world, project_box, run_loop
@@ -209,6 +210,43 @@ def test_search_scan_visits_its_points_in_turn_while_nothing_is_seen():
     assert visited == [points[k % len(points)] for k in range(len(visited))]
     assert len(visited) > len(points)  # 30 s of search: at least one full round
     assert outs[-1].state == "Failed" and "not found" in outs[-1].reason
+
+
+def with_preposition(robot, on: bool):
+    return dataclasses.replace(
+        robot,
+        sequencing=dataclasses.replace(robot.sequencing, preposition_while_navigating=on),
+    )
+
+
+def test_seen_on_the_way_the_gripper_prepositions_before_navigation_arrives():
+    # a workpiece in view from the start: with the option the gripper leaves home at the
+    # first sighting, for the target MoveBaseAndGripper then keeps sending; without it it
+    # stays home until Search ends, and the pick takes longer by the x axis's head start
+    truth = world_point(C_BS, -0.14, 0.0, 0.90)
+    home = tuple(load_robot().gripper.home)
+
+    def attempt(on):
+        sv = VisualServo(with_preposition(load_robot(), on))
+        sv.start("pick:C-BS:output", C_BS, 0.0)
+        oracle = Oracle(cylinder_world(truth), 0, sv.robot.camera.K, K_SIZE)
+        outs, states = run_loop(sv, oracle, (-3.3, 1.475, 0.0), record=True)
+        assert outs[-1].success
+        search = [o for o in outs if o.state == "Search"]
+        first_move = next(o for o in outs if o.state == "MoveBaseAndGripper")
+        return outs, states, search, first_move
+
+    outs_off, _, search, _ = attempt(False)
+    assert all(tuple(o.gripper_target) == home for o in search)
+
+    outs_on, states, search, first_move = attempt(True)
+    assert search[0].measured and not np.allclose(search[0].gripper_target, home)
+    # the pre-position moves with the estimate only: at the hand-over to Move it is the
+    # target Move sends, to a millimetre
+    assert np.abs(search[-1].gripper_target - first_move.gripper_target).max() < 1e-3
+    i = len(search)
+    assert states[i][1][0] > 0.02  # x axis already on its way when Search ends
+    assert outs_on[-1].t < outs_off[-1].t - 0.5
 
 
 def test_the_tracker_is_told_the_base_stands_exactly_in_fine_tune():

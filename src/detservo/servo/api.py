@@ -18,6 +18,13 @@ target that scores under the threshold from one place may score above it from an
 The scan holds the point it is heading for while the target is seen, so the frames that
 confirm it are not cut short; with no points the gripper waits at home.
 
+Pre-positioning on the way (``sequencing.preposition_while_navigating``, detservo's
+addition): once the target has been seen while navigation still drives to the search
+pose, the gripper heads for MoveBaseAndGripper's pre-position (the gripper target seen
+from the base target, from the current estimate) until navigation arrives or Search ends,
+through missed frames too. The gripper's x axis is the slowest part of the approach
+(about 0.1 m at 0.03 m/s), so it starts earlier.
+
 All the maths lives in the small modules this one wires together:
 :mod:`~detservo.servo.tracking` (triangulation + filter), :mod:`~detservo.servo.targets`
 (target poses), :mod:`~detservo.servo.controllers` (control laws),
@@ -190,6 +197,7 @@ class VisualServo:
         self._prev_state, self._prev_step = State.SEARCH, None
         self._logged = 0
         self._nav_arrived = False
+        self._seen_navigating = False
         self._scan_index = 0
         self._dither_index = 0
 
@@ -341,14 +349,18 @@ class VisualServo:
         force_send = entered
         if state == State.SEARCH:
             nav_goal = self.search_goal
-            want = self._search_gripper_target(grip, upd.seen_in_row)
+            self._seen_navigating = (self._seen_navigating or upd.seen_in_row > 0) and not (
+                self._nav_arrived or entered
+            )
+            if self._seen_navigating and self.robot.sequencing.preposition_while_navigating:
+                want = self._preposition(b_target, g_odom)
+            else:
+                want = self._search_gripper_target(grip, upd.seen_in_row)
         elif state == State.MOVE:
             if entered:
                 self.base.reset(t)
             v = self.base.command(T_odom_base, b_target, t)
-            # pre-position: the gripper target seen from the base target pose
-            g_at_target = point_in_base(b_target, g_odom)
-            want = clamp_travel(gripper_axes_for(g_at_target, self.robot), self.robot)
+            want = self._preposition(b_target, g_odom)
         elif state == State.FINE_TUNE:
             want = clamp_travel(g_axes, self.robot)
         elif state == State.GRASP:
@@ -385,6 +397,14 @@ class VisualServo:
             estimate=upd.estimate.copy(),
             measured=upd.accepted,
             transitions=list(new),
+        )
+
+    def _preposition(self, b_target: Pose2, g_odom: np.ndarray) -> np.ndarray:
+        """The gripper target seen from the base target pose: where the axes must be once
+        the base arrives (MoveBaseAndGripper, and Search with
+        ``sequencing.preposition_while_navigating``)."""
+        return clamp_travel(
+            gripper_axes_for(point_in_base(b_target, g_odom), self.robot), self.robot
         )
 
     def _search_gripper_target(self, grip: np.ndarray, seen_in_row: int) -> np.ndarray:

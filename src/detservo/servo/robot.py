@@ -266,6 +266,10 @@ class SequencingConfig:
     # the search pose, while the target is not seen (z stays at home); empty: the
     # gripper waits at home
     search_scan: tuple[tuple[float, float], ...] = ()
+    #: once the target has been seen while navigation drives to the search pose, the
+    #: gripper heads for MoveBaseAndGripper's pre-position (the target seen from the base
+    #: target) until navigation arrives; False: it waits at home (the paper)
+    preposition_while_navigating: bool = False
 
     def __post_init__(self):
         for name in ("search_min_seen", "move_max_missed", "fine_tune_max_missed", "max_searches"):
