@@ -142,11 +142,7 @@ def set_inference_limits(
     target.detections_per_img = max_detections
     if proposals is None:
         return
-    rpn = getattr(model, "rpn", None)
-    if rpn is None:
-        raise DetservoError(
-            f"the proposal count applies to R-CNN models only, not {type(model).__name__}"
-        )
+    rpn = _rcnn_part(model, "rpn", "the proposal count")
     if proposals < 1:
         raise DetservoError(f"the proposal count must be >= 1, got {proposals}")
     rpn._pre_nms_top_n["testing"] = int(proposals)
@@ -167,10 +163,15 @@ def set_roi_samples(model: torch.nn.Module, samples: int) -> None:
     the MobileNetV3 backbone on a 640 x 480 frame. Inference is unaffected: it scores the
     RPN's top proposals, not a sample.
     """
-    roi_heads = getattr(model, "roi_heads", None)
-    if roi_heads is None:
-        raise DetservoError(f"roi_samples applies to R-CNN models only, not {type(model).__name__}")
-    roi_heads.fg_bg_sampler.batch_size_per_image = samples
+    _rcnn_part(model, "roi_heads", "roi_samples").fg_bg_sampler.batch_size_per_image = samples
+
+
+def _rcnn_part(model: torch.nn.Module, part: str, setting: str) -> torch.nn.Module:
+    """``model.<part>`` of an R-CNN; a one-line error naming ``setting`` for other models."""
+    module = getattr(model, part, None)
+    if module is None:
+        raise DetservoError(f"{setting} applies to R-CNN models only, not {type(model).__name__}")
+    return module
 
 
 def coco_state_dict(name: str) -> dict[str, torch.Tensor]:
