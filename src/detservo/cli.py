@@ -483,8 +483,8 @@ def eval_cmd(
 
     from rich.table import Table
 
+    from detservo.evaluation.evaluate_models import evaluate_models, evaluate_predictions_file
     from detservo.evaluation.report import table_rows
-    from detservo.evaluation.run import evaluate_models, evaluate_predictions_file
     from detservo.progress import console
 
     if conventions not in ("default", "all"):
@@ -507,7 +507,7 @@ def eval_cmd(
     else:
         result = evaluate_predictions_file(predictions, data, split, out, conventions == "all")
     if write_card:
-        from detservo.evaluation.run import write_card_figures
+        from detservo.evaluation.evaluate_models import write_card_figures
 
         for card in write_card_figures(result, data, split):
             typer.echo(f"updated {card}", err=True)
@@ -705,7 +705,7 @@ def sim_cmd(
     """
     import json
 
-    from detservo.servo.simrun import run_sim
+    from detservo.sim.attempt import run_sim
 
     res, paths = run_sim(
         model,
@@ -772,7 +772,7 @@ def bench_cmd(
     import json
 
     from detservo.progress import make_progress
-    from detservo.servo import benchmark as bm
+    from detservo.sim import bench as bm
 
     methods = {"both": bm.METHODS, "vs": ("vs",), "open-loop": ("open-loop",)}.get(method)
     if methods is None:

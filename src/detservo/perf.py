@@ -1,6 +1,6 @@
 """``detservo perf``: the project's benchmarks as one table.
 
-Each stage keeps its benchmarks in a module of its own (``<stage>/bench.py``)
+Each stage keeps its benchmarks in a module of its own (``<stage>/perf.py``)
 that defines ``run(quick: bool) -> list[PerfRow]``; this module only lists those
 modules, runs them and formats the rows. Figures are medians over repeated runs,
 with the thread count named.
@@ -16,13 +16,14 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
-BENCH_MODULES: dict[str, str] = {
-    "datasets": "detservo.datasets.bench",
-    "scene": "detservo.scene.bench",
-    "augment": "detservo.augment.bench",
-    "training": "detservo.training.bench",
-    "servo": "detservo.servo.bench",
-    "export": "detservo.export.bench",
+PERF_MODULES: dict[str, str] = {
+    "datasets": "detservo.datasets.perf",
+    "scene": "detservo.scene.perf",
+    "augment": "detservo.augment.perf",
+    "training": "detservo.training.perf",
+    "servo": "detservo.servo.perf",
+    "sim": "detservo.sim.perf",
+    "export": "detservo.export.perf",
 }
 
 
@@ -73,17 +74,17 @@ def machine_info() -> dict[str, object]:
 
 def run(groups: list[str] | None = None, quick: bool = False) -> list[PerfRow]:
     """Run the benchmarks of ``groups`` (default: all) and return their rows."""
-    names = groups or list(BENCH_MODULES)
-    unknown = [g for g in names if g not in BENCH_MODULES]
+    names = groups or list(PERF_MODULES)
+    unknown = [g for g in names if g not in PERF_MODULES]
     if unknown:
         from detservo.errors import DetservoError
 
         raise DetservoError(
-            f"unknown perf group '{unknown[0]}' (groups: {', '.join(BENCH_MODULES)})"
+            f"unknown perf group '{unknown[0]}' (groups: {', '.join(PERF_MODULES)})"
         )
     rows: list[PerfRow] = []
     for group in names:
-        module = importlib.import_module(BENCH_MODULES[group])
+        module = importlib.import_module(PERF_MODULES[group])
         rows.extend(module.run(quick=quick))
     return rows
 

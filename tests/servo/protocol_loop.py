@@ -21,10 +21,10 @@ import numpy as np
 from detservo.geometry.planar import compose
 from detservo.servo.api import VisualServo
 from detservo.servo.collision import min_clearance
-from detservo.servo.drive import DriveNoise
 from detservo.servo.kinematics import end_effector_in_base
-from detservo.servo.navigation import NavConfig, NavigationStandIn
 from detservo.servo.robot import load_robot
+from detservo.sim.drive import DriveNoise
+from detservo.sim.navigation import NavConfig, NavigationStandIn
 
 from .servo_loop import Oracle, box_corners_world, cylinder_world, run_drive_loop
 

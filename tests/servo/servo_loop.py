@@ -150,7 +150,7 @@ def run_drive_loop(
     NavigationStandIn) its run from the odometry pose to the goal, else a straight line
     at 0.5 m/s that arrives exactly; the true pose moves by the same steps. Returns
     (outputs, [(true pose, odom pose, gripper position) per cycle])."""
-    from detservo.servo.drive import OmniBase
+    from detservo.sim.drive import OmniBase
 
     def wrap(a):
         return (a + math.pi) % (2 * math.pi) - math.pi

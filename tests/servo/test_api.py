@@ -377,7 +377,7 @@ def test_servo_runs_where_importing_torch_raises():
 def test_pick_with_drive_ramps_slip_and_odometry_drift(seed):
     """The issue's stress case on this loop: 30 % missed detections, 3 px box noise,
     10 % base slip, 1 % odometry scale error; the grasp is judged in the true frame."""
-    from detservo.servo.drive import DriveNoise
+    from detservo.sim.drive import DriveNoise
 
     from .servo_loop import run_drive_loop
 

@@ -13,7 +13,7 @@ from detservo.servo.tracking import Detection
 
 def test_detector_and_eval_agree(exported, toy_ds, tmp_path, cli):
     from detservo.datasets.canonical import load
-    from detservo.evaluation.runners import EVAL_SCORE_FLOOR
+    from detservo.evaluation.model_runners import EVAL_SCORE_FLOOR
 
     path, _ = exported
     r = cli(

@@ -9,7 +9,7 @@
     labels = compute_labels(result, world)    # workpiece / conveyor / slide boxes
 
 Modules: :mod:`~detservo.scene.world` (machines, workpieces, field),
-:mod:`~detservo.scene.layout` (``servo/worlds/*.yaml``), :mod:`~detservo.scene.primitives`,
+:mod:`~detservo.scene.layout` (``resources/worlds/*.yaml``), :mod:`~detservo.scene.primitives`,
 :mod:`~detservo.scene.raster`, :mod:`~detservo.scene.render`, :mod:`~detservo.scene.labels`,
 :mod:`~detservo.scene.effects` (camera image effects), :mod:`~detservo.scene.sampling`
 (random scenes and gripper-camera views for ``detservo data synth``).

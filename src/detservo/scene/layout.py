@@ -1,4 +1,4 @@
-"""Machine layouts of the RCLL field, loaded from YAML (``servo/worlds/*.yaml``).
+"""Machine layouts of the RCLL field, loaded from YAML (``resources/worlds/*.yaml``).
 
 A layout names the field's extent (metres, map frame: x forward, y left, z up),
 the height of its walls and the machines with their planar poses (x, y in metres,
@@ -20,10 +20,11 @@ import numpy as np
 
 from detservo.config import load_config
 from detservo.errors import ConfigError
+from detservo.resources import shipped
 from detservo.scene.world import World, add_field, add_machine
 
-WORLDS_DIR = Path(__file__).resolve().parents[3] / "servo" / "worlds"
-"""The shipped layouts (a source checkout's ``servo/worlds``)."""
+WORLDS_DIR = shipped("worlds")
+"""The shipped layouts (package data)."""
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@
 - :mod:`.targets`: tasks, machine support points, base / gripper / search poses.
 - :mod:`.controllers`: the base P law and the gripper's stepper ramp.
 - :mod:`.sequencing`: the task state machine (Search ... Done / Failed).
-- :mod:`.robot`: the robot config (``servo/robots/*.yaml``); :mod:`.kinematics`: frames.
+- :mod:`.robot`: the robot config (``resources/robots/*.yaml``); :mod:`.kinematics`: frames.
 """
 
 from detservo.servo.api import ObjectClass, ServoOutput, VisualServo

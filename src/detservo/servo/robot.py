@@ -1,9 +1,9 @@
-"""The robot's parameters as typed config (``servo/robots/<name>.yaml``).
+"""The robot's parameters as typed config (``resources/robots/<name>.yaml``).
 
 Every number the servo uses lives here, with its unit; the YAML is loaded with
 :func:`detservo.config.load_config` (strict keys: a misspelt key is an error naming it
 and the file). Values are checked once, at construction; nothing falls back silently.
-The defaults of ``servo/robots/robotino.yaml`` follow the reference doc
+The defaults of ``resources/robots/robotino.yaml`` follow the reference doc
 (``rcll-domain-facts.md``, sections 4 and 7-10); the few values detservo had to choose
 are marked there.
 """
@@ -19,6 +19,7 @@ import numpy as np
 
 from detservo.config import load_config
 from detservo.errors import ConfigError
+from detservo.resources import shipped
 
 Vec3 = tuple[float, float, float]
 
@@ -315,13 +316,13 @@ class RobotConfig:
                 )
 
 
-#: Where the shipped robot files live in a source checkout.
-ROBOTS_DIR = Path(__file__).resolve().parents[3] / "servo" / "robots"
+#: The shipped robot files (package data).
+ROBOTS_DIR = shipped("robots")
 
 
 def load_robot(source: str | Path | dict | None = None) -> RobotConfig:
     """Load a robot config: a YAML path, a mapping, a shipped name ("robotino"), or None
-    for ``servo/robots/robotino.yaml``."""
+    for the shipped ``robotino``."""
     if source is None:
         source = "robotino"
     if isinstance(source, str) and not source.endswith((".yaml", ".yml")) and "/" not in source:

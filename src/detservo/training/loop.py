@@ -41,7 +41,6 @@ from detservo.training.data import DetectionDataset, check_split_for_training, c
 from detservo.training.freeze import apply_freeze, batchnorm_layers, train_mode
 from detservo.training.plots import plot_curves, plot_samples
 from detservo.training.precision import autocast_dtype
-from detservo.training.predict import predict_split
 from detservo.training.recipe import TrainRecipe
 from detservo.training.registry import (
     adapt_state_dict,
@@ -51,6 +50,7 @@ from detservo.training.registry import (
     set_roi_samples,
 )
 from detservo.training.schedule import learning_rate
+from detservo.training.split_predictions import predict_split
 
 METRIC_COLUMNS = (
     "epoch",

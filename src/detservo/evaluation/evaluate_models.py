@@ -92,7 +92,7 @@ def evaluate_models(
 ) -> dict[str, Any]:
     """Run each model on the split, score it, time it; write the output folder if ``out``."""
     from detservo.datasets.canonical import load
-    from detservo.evaluation.runners import load_runner, predict_split
+    from detservo.evaluation.model_runners import load_runner, predict_split
     from detservo.evaluation.speed import measure_ips
 
     ds = load(data)

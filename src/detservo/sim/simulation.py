@@ -2,10 +2,10 @@
 
 What is simulated (all seeded, one generator per part derived from the attempt seed):
 
-- **Base**: :class:`~detservo.servo.drive.OmniBase`, the servo's velocity command
+- **Base**: :class:`~detservo.sim.drive.OmniBase`, the servo's velocity command
   integrated through the drive's own ramps every 20 ms, with slip (true pose) and a
   systematic odometry scale error (odometry pose). Map = odometry frame at the start.
-- **Search**: :class:`~detservo.servo.navigation.NavigationStandIn` drives from the
+- **Search**: :class:`~detservo.sim.navigation.NavigationStandIn` drives from the
   odometry pose to the goal with arrival scatter; the true pose moves by the same steps.
 - **Gripper**: :class:`~detservo.servo.controllers.GripperAxes`, the three stepper axes
   at step resolution, travel-limited; targets are sent when the servo says so.
@@ -13,7 +13,7 @@ What is simulated (all seeded, one generator per part derived from the attempt s
   at the *true* pose). The servo runs every ``control_period_s`` (0.066 s, every second
   frame of the 30 Hz stream) on the newest frame, captured at the cycle time, with the
   odometry of that instant; frames the servo would drop are not rendered.
-- **Detector**: ``oracle`` (:class:`~detservo.servo.oracle.OracleDetector`, analytic or
+- **Detector**: ``oracle`` (:class:`~detservo.sim.oracle.OracleDetector`, analytic or
   on the rendered frame) or any ``rgb -> detections`` callable (the exported model).
 
 Grasp rules (simple and stated; ``p`` is the end-effector reference point of
@@ -64,10 +64,7 @@ from detservo.scene.world import (
 from detservo.servo.api import RCLL_CLASSES, VisualServo
 from detservo.servo.collision import base_clearance
 from detservo.servo.controllers import GripperAxes
-from detservo.servo.drive import DriveNoise, OmniBase
 from detservo.servo.kinematics import T_odom_camera, end_effector_in_base
-from detservo.servo.navigation import NavConfig, NavigationStandIn
-from detservo.servo.oracle import OracleConfig, OracleDetector
 from detservo.servo.robot import RobotConfig, load_robot
 from detservo.servo.targets import (
     MachineGeometry,
@@ -76,6 +73,9 @@ from detservo.servo.targets import (
     gripper_target,
     interface_in_machine,
 )
+from detservo.sim.drive import DriveNoise, OmniBase
+from detservo.sim.navigation import NavConfig, NavigationStandIn
+from detservo.sim.oracle import OracleConfig, OracleDetector
 
 SHELF_SPOT = {"shelf-left": "shelf2", "shelf-middle": "shelf1", "shelf-right": "shelf0"}
 
@@ -176,7 +176,7 @@ class Simulation:
 
     ``detector``: ``"oracle"`` or a callable ``rgb -> detections`` (rendering is then on).
     ``method``: ``"vs"`` (:class:`VisualServo`) or ``"open-loop"``
-    (:class:`~detservo.servo.openloop.OpenLoopGrasp`). ``frame_sink(rgb, dets, out)`` gets
+    (:class:`~detservo.sim.openloop.OpenLoopGrasp`). ``frame_sink(rgb, dets, out)`` gets
     every rendered frame (for video).
     """
 
@@ -241,7 +241,7 @@ class Simulation:
             classes = getattr(self.model, "classes", None) or RCLL_CLASSES
             self.controller = VisualServo(self.robot, classes=classes, detector=self.model)
         elif method == "open-loop":
-            from detservo.servo.openloop import OpenLoopGrasp, load_baseline
+            from detservo.sim.openloop import OpenLoopGrasp, load_baseline
 
             self.controller = OpenLoopGrasp(self.robot, baseline or load_baseline())
         else:
@@ -318,7 +318,7 @@ class Simulation:
     def lidar_scan(self, lc) -> np.ndarray:
         """2D laser hit points (N, 2) in the true base frame, ray-cast against every
         machine footprint, range noise N(0, range_sigma^2) (the open-loop baseline)."""
-        from detservo.servo.openloop import footprint_segments, ray_cast
+        from detservo.sim.openloop import footprint_segments, ray_cast
 
         x, y, yaw = self.base.pose
         rel = np.arange(-0.5 * lc.fov, 0.5 * lc.fov + 1e-12, lc.angle_step)

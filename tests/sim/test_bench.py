@@ -16,7 +16,7 @@ from typer.testing import CliRunner
 
 from detservo.cli import app, main
 from detservo.errors import DetservoError
-from detservo.servo import benchmark as bm
+from detservo.sim import bench as bm
 
 
 def test_paper_protocol_reliability_and_no_collisions():
@@ -155,11 +155,11 @@ def test_sim_cli_json_and_log(tmp_path, capsys):
 
 def test_bench_and_sim_take_a_robot_yaml(tmp_path):
     """A slower robot (base speed limits halved) takes longer on the same seeded attempt."""
-    from pathlib import Path
-
     import yaml
 
-    src = Path(__file__).resolve().parents[2] / "servo" / "robots" / "robotino.yaml"
+    from detservo.servo.robot import ROBOTS_DIR
+
+    src = ROBOTS_DIR / "robotino.yaml"
     robot = yaml.safe_load(src.read_text())
     for axis in ("x", "y", "yaw"):
         robot["base"][axis]["v_max"] /= 2

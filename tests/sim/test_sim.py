@@ -14,9 +14,9 @@ from detservo.geometry.camera import Camera
 from detservo.geometry.planar import compose
 from detservo.scene import compute_labels, render
 from detservo.servo.kinematics import T_odom_camera
-from detservo.servo.openloop import fit_face, footprint_segments, load_baseline, ray_cast
-from detservo.servo.oracle import OracleConfig, OracleDetector
-from detservo.servo.sim import SimConfig, Simulation
+from detservo.sim.openloop import fit_face, footprint_segments, load_baseline, ray_cast
+from detservo.sim.oracle import OracleConfig, OracleDetector
+from detservo.sim.simulation import SimConfig, Simulation
 
 BS = (-1.5, 1.475, 0.0)
 
@@ -194,7 +194,7 @@ def test_exported_model_drives_the_simulator(exported, tmp_path):
 
     from detservo.servo.detector import Detector
     from detservo.servo.robot import load_robot
-    from detservo.servo.simplots import VideoSink
+    from detservo.sim.plots import VideoSink
 
     path, _card = exported
     det = Detector(path, colour="RGB", threads=1)

@@ -1,6 +1,6 @@
 """The open-loop baseline, modelled on the paper's ICP pipeline (reference doc, section 12).
 
-Phases (every parameter in ``servo/robots/icp-baseline.yaml``):
+Phases (every parameter in ``resources/robots/icp-baseline.yaml``):
 
 1. ``Search``: navigation to the same search pose as visual servoing.
 2. ``LidarScan``: stand still ``lidar.standstill_s``; a 2D laser scan at the base origin
@@ -31,13 +31,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from detservo.config import load_config
 from detservo.errors import DetservoError
 from detservo.geometry.planar import Pose2, compose, relative, wrap_angle
+from detservo.resources import shipped
 from detservo.servo.api import ServoOutput
 from detservo.servo.controllers import BaseController, base_at_target, base_pose_error
 from detservo.servo.kinematics import (
@@ -57,7 +57,7 @@ from detservo.servo.targets import (
     search_pose,
 )
 
-BASELINE_FILE = Path(__file__).resolve().parents[3] / "servo" / "robots" / "icp-baseline.yaml"
+BASELINE_FILE = shipped("robots") / "icp-baseline.yaml"
 
 
 @dataclass(frozen=True)
@@ -90,7 +90,7 @@ class BaselineConfig:
 
 
 def load_baseline(source=None) -> BaselineConfig:
-    """The baseline's parameters (default ``servo/robots/icp-baseline.yaml``), strict keys."""
+    """The baseline's parameters (default ``resources/robots/icp-baseline.yaml``), strict keys."""
     cfg = load_config(BaselineConfig, source or BASELINE_FILE)
     lc, dc = cfg.lidar, cfg.depth
     bad = [

@@ -6,9 +6,9 @@ import json
 from pathlib import Path
 
 from detservo.errors import DetservoError
-from detservo.servo.benchmark import _detector, bench_config, load_protocol
 from detservo.servo.robot import load_robot
-from detservo.servo.sim import SimResult, Simulation
+from detservo.sim.bench import _detector, bench_config, load_protocol
+from detservo.sim.simulation import SimResult, Simulation
 
 
 def run_sim(
@@ -43,7 +43,7 @@ def run_sim(
     if video:
         if out is None:
             raise DetservoError("--video needs --out DIR")
-        from detservo.servo.simplots import VideoSink
+        from detservo.sim.plots import VideoSink
 
         Path(out).mkdir(parents=True, exist_ok=True)
         sink = VideoSink(Path(out) / f"camera.{video_format}", fps=1.0 / 0.066)
@@ -67,7 +67,7 @@ def run_sim(
         p = out / "sim.json"
         p.write_text(json.dumps(res.to_json(), indent=1), encoding="utf-8")
         paths.append(p)
-        from detservo.servo.simplots import plot_run
+        from detservo.sim.plots import plot_run
 
         paths += plot_run(res, sim.machine_poses, out)
         if sink is not None:

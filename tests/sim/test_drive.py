@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from detservo.servo.drive import DriveNoise, OmniBase, ramp_velocity
 from detservo.servo.robot import load_robot
+from detservo.sim.drive import DriveNoise, OmniBase, ramp_velocity
 
 DRIVE = load_robot().base.drive
 

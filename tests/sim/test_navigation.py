@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from detservo.servo.navigation import NavConfig, NavigationStandIn
+from detservo.sim.navigation import NavConfig, NavigationStandIn
 
 
 def test_duration_and_path_hand_computed():

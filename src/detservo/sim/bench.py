@@ -1,8 +1,8 @@
 """``detservo bench``: the paper's protocol on the simulator, visual servoing vs open loop.
 
-A protocol (``servo/benchmarks/*.yaml``, strict keys) names a layout, start poses and
+A protocol (``resources/benchmarks/*.yaml``, strict keys) names a layout, start poses and
 tasks. ``mode: attempts``: attempt ``k`` is start ``k // len(tasks)``, task
-``k % len(tasks)``, each an independent :class:`~detservo.servo.sim.Simulation` with
+``k % len(tasks)``, each an independent :class:`~detservo.sim.simulation.Simulation` with
 seed ``seed * 100003 + k`` (the same seed for both methods, so they meet the same
 workpiece placement, navigation scatter and slip). ``mode: chain``: the tasks run one
 after the other from the end pose of the previous one; the total time is reported.
@@ -28,10 +28,11 @@ import numpy as np
 from detservo.atomic import atomic_file
 from detservo.config import load_config
 from detservo.errors import DetservoError
+from detservo.resources import shipped
 from detservo.servo.robot import load_robot
-from detservo.servo.sim import SimConfig, Simulation
+from detservo.sim.simulation import SimConfig, Simulation
 
-BENCH_DIR = Path(__file__).resolve().parents[3] / "servo" / "benchmarks"
+BENCH_DIR = shipped("benchmarks")
 METHODS = ("vs", "open-loop")
 
 
@@ -150,7 +151,7 @@ def detector_info(model, score: float | None = None) -> dict:
 def _shared(layout: str, model, robot: str | None = None, score: float | None = None):
     """Per process: the layout, robot, baseline and detector, loaded once."""
     from detservo.scene.layout import load_layout
-    from detservo.servo.openloop import load_baseline
+    from detservo.sim.openloop import load_baseline
 
     return load_layout(layout), load_robot(robot), load_baseline(), _detector(model, score)
 
@@ -314,7 +315,7 @@ def write_outputs(
     with atomic_file(paths[2]) as tmp:
         tmp.write_text(table_markdown(results) + "\n", encoding="utf-8")
     if "vs" in results and "open-loop" in results and proto.mode == "attempts":
-        from detservo.servo.simplots import figure5
+        from detservo.sim.plots import figure5
 
         p = out / "figure5.png"
         if figure5(results["vs"], results["open-loop"], p):
@@ -323,7 +324,7 @@ def write_outputs(
 
 
 def bench_config(miss=0.0, noise_px=0.0, false_positives=0.0, slip=0.0, render=False) -> SimConfig:
-    from detservo.servo.oracle import OracleConfig
+    from detservo.sim.oracle import OracleConfig
 
     return replace(
         SimConfig(),

@@ -1,4 +1,4 @@
-"""The replayed closed loop of ``detservo perf --group servo``: a seeded attempt repeats
+"""The replayed closed loop of ``detservo perf --group sim``: a seeded attempt repeats
 itself, so every replayed frame meets the camera pose it was rendered at."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from detservo.servo import bench
+from detservo.sim import perf as bench
 
 
 def test_replayed_frames_meet_their_camera_poses():
@@ -16,7 +16,7 @@ def test_replayed_frames_meet_their_camera_poses():
 
 
 def test_a_replay_that_leaves_the_recorded_run_is_refused(monkeypatch):
-    from detservo.servo.sim import Simulation
+    from detservo.sim.simulation import Simulation
 
     start = Simulation.__init__
 
