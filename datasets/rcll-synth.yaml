@@ -2,7 +2,7 @@
 # Lengths in metres, angles in radians. Relative paths are relative to this file.
 name: rcll-synth
 spec: rcll.yaml                       # the dataset spec (class names and sizes)
-layouts:                              # shipped names or YAML paths (servo/worlds/)
+layouts:                              # shipped names (src/detservo/resources/worlds/) or YAML paths
   - paper-evaluation
   - grasping-challenge
 splits: {train: 0.8, val: 0.1, test: 0.1}
@@ -23,7 +23,7 @@ view:
   target_region: 0.7                  # target appears in the central 70 % of the image
   roll: 0.05
   relative_yaw: 0.785                 # optical axis off the inward face normal, +-45 deg
-  level: false                        # true: optical axis horizontal (rcll-synth-level.yaml)
+  level: false                        # true: optical axis horizontal (studies/configs/rcll-synth-level.yaml)
 scene:
   targets: {workpiece: 0.45, conveyor: 0.35, slide: 0.2}
   extra_machines: [0, 3]

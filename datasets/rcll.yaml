@@ -1,8 +1,8 @@
 # The RCLL dataset spec: the classes of the paper's detector, in its id order,
-# with the physical sizes used to triangulate a box (metres; reference doc,
-# section 3). width: the known width across the silhouette. height: the height
-# above the support; the workpiece's is the doc's 0.025 m; for conveyor and slide
-# the doc gives none, and 0.02 m is the thickness of detservo's label boxes
+# with the physical sizes used to triangulate a box (metres; the widths of the paper-era
+# robot configuration). width: the known width across the silhouette. height: the
+# height above the support; the workpiece's is 0.025 m; for conveyor and slide the
+# robot configuration gives none, and 0.02 m is the thickness of detservo's label boxes
 # (the belt end and the slide's front, see detservo.scene.world).
 name: rcll
 classes:

@@ -212,7 +212,7 @@ def data_merge(
     The classes must agree in names, order and sizes. Images are copied under a folder per
     source, ids renumbered, and dataset.yaml records every source's provenance.
 
-    Example: detservo data merge datasets/rcll-synth-v2 datasets/rcll-synth-level-4 --out datasets/rcll-synth-pool
+    Example: detservo data merge datasets/rcll-synth datasets/rcll-synth-level --out datasets/rcll-synth-pool
     """
     from detservo.datasets.merge import merge_datasets
 
@@ -367,7 +367,7 @@ def train_cmd(
         Path, typer.Option("--data", help="Canonical dataset (train split; val for validation).")
     ],
     recipe: Annotated[Path, typer.Option(help="Training recipe (YAML).")] = Path(
-        "training/ssdlite-rcll.yaml"
+        "training/fast.yaml"
     ),
     model: Annotated[
         str | None, typer.Option(help="torchvision detection model name (overrides the recipe).")
@@ -407,7 +407,7 @@ def train_cmd(
 ):
     """Fine-tune a torchvision detector; writes runs/NAME/ (config, metrics.csv, curves, weights).
 
-    Example: detservo train --data datasets/rcll-synth --recipe training/ssdlite-rcll.yaml --weights none
+    Example: detservo train --data datasets/rcll-synth --recipe training/fast.yaml --weights none
     Many GPUs: torchrun --nproc-per-node 4 -m detservo.cli train --data ... (same options).
     """
     from detservo.training.loop import train as run_training
@@ -476,7 +476,7 @@ def eval_cmd(
     """Table 1 for each model side by side: F1, AP per class, mAP at IoU 0.5 / 0.75 (darknet
     style first, then COCO), inferences/s; or score a predictions file from any detector.
 
-    Example: detservo eval --model runs/ssdlite-rcll/weights/best.pt --model export/accurate.onnx --data datasets/rcll-synth --split test --out runs/eval
+    Example: detservo eval --model runs/fast/weights/best.pt --model export/accurate.onnx --data datasets/rcll-synth --split test --out runs/eval
     Example: detservo eval --predictions dets.json --data datasets/mine --conventions all
     """
     import json
@@ -572,7 +572,7 @@ def export_cmd(
     """Export a checkpoint to ONNX (opset 17, fixed input) with its card; fails unless the ONNX
     model's detections match torch's (same labels, boxes within 1 px, scores within 1e-3).
 
-    Example: detservo export runs/ssdlite-rcll/weights/best.pt --out export/fast.onnx --samples datasets/rcll-synth/images
+    Example: detservo export runs/fast/weights/best.pt --out export/fast.onnx --samples datasets/rcll-synth/images
     """
     import json
 

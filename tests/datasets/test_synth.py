@@ -171,11 +171,17 @@ def test_one_split_holds_every_image_with_the_same_pixels(synth_pair, tmp_path):
         synthesize(tmp_path / "bad", 2, seed=7, workers=1, progress=False, split="../x")
 
 
+STUDY_CONFIGS = DEFAULT_CONFIG.parents[1] / "studies" / "configs"
+
+
 @pytest.mark.parametrize(
-    "path", sorted(DEFAULT_CONFIG.parent.glob("rcll-synth*.yaml")), ids=lambda p: p.name
+    "path",
+    sorted(DEFAULT_CONFIG.parent.glob("rcll-synth*.yaml")) + sorted(STUDY_CONFIGS.glob("*.yaml")),
+    ids=lambda p: p.name,
 )
 def test_shipped_synth_configs_load(path):
-    """Every generator config under datasets/ parses with strict keys and finds its spec
-    (the commands in their headers run them)."""
+    """Every generator config under datasets/ and studies/configs/ parses with strict keys
+    and finds its spec (the commands in their headers run them)."""
     cfg, base = load_synth_config(path)
-    assert (base / cfg.spec).is_file() and cfg.name == path.stem
+    assert (base / cfg.spec).is_file()
+    assert cfg.name == path.stem or path.parent == STUDY_CONFIGS

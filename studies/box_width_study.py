@@ -18,9 +18,9 @@ tracker sees in one frame), and over those the ratio r = predicted width / true 
 median (bias), 10th-90th percentile (spread) and median |r - 1| (the typical depth
 error, relative).
 
-    python training/experiments/box_width_study.py --model export/ssdlite-rcll.onnx \
-        --data datasets/rcll-synth-v2 --split test --limit 400
-    python training/experiments/box_width_study.py --classes slide --sizes 64 256
+    python studies/box_width_study.py --model export/ssdlite-rcll.onnx \
+        --data datasets/rcll-synth --split test --limit 400
+    python studies/box_width_study.py --classes slide --sizes 64 256
 """
 
 from __future__ import annotations
@@ -75,9 +75,9 @@ def summary(ratios) -> dict:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--model", default="export/ssdlite-rcll.onnx")
-    ap.add_argument("--data", default="datasets/rcll-synth-v2")
+    ap.add_argument("--data", default="datasets/rcll-synth")
     ap.add_argument("--split", default="test")
     ap.add_argument("--limit", type=int, default=400, help="boxes to study")
     ap.add_argument("--sizes", type=float, nargs="+", default=[32, 64, 128])

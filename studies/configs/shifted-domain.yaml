@@ -1,4 +1,4 @@
-# A shifted domain for the pretrain / fine-tune experiment (training/experiments/pretrain_finetune.py):
+# A shifted domain for the pretrain / fine-tune experiment (studies/pretrain_finetune.py):
 # another camera (wider lens, other principal point), darker and warmer lighting, stronger colour
 # variation and sensor noise. Same classes and physical sizes as datasets/rcll.yaml.
 name: rcll-shifted

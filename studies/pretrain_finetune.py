@@ -1,14 +1,14 @@
-"""The paper's claim on this machine: fine-tuning a pretrained detector's head needs far
-less data than training from scratch.
+"""The paper's claim, tested: fine-tuning a pretrained detector's head needs far less
+data than training from scratch.
 
-No model hub is reachable, so the "off-the-shelf" model is our own: SSDlite-320
-trained from random weights on a large synthetic RCLL set (the base: by default the
-fast tier's own run, ``--base runs/ssdlite-rcll/weights/best.pt``, trained on the
-4000 training images of datasets/rcll-synth; without ``--base`` the script renders
-and trains a smaller one). The small
-datasets come from a shifted domain (training/experiments/shifted-domain.yaml:
-another camera, darker warmer light, more colour variation and noise). For each
-size K of the small training set, three arms get the same budget of images seen:
+Without a reachable model hub the "off-the-shelf" model is this project's own:
+SSDlite-320 trained from random weights on a large synthetic RCLL set (``--base``: a
+fast-tier checkpoint, such as ``runs/fast/weights/best.pt`` from training/fast.yaml on
+the 4000 training images of datasets/rcll-synth; without ``--base`` the script renders
+and trains a smaller one). The small datasets come from a shifted domain
+(studies/configs/shifted-domain.yaml: another camera, darker warmer light, more colour
+variation and noise). For each size K of the small training set, three arms get the same
+budget of images seen:
 
 - ``head``: the base model, detection head fine-tuned (``--train head``);
 - ``all``: the base model, every layer fine-tuned (``--train all``);
@@ -17,13 +17,13 @@ size K of the small training set, three arms get the same budget of images seen:
 Each arm is scored on the shifted domain's test split (darknet-style mAP at
 IoU 0.5 and 0.75). Results: ``OUT/results.json`` and ``OUT/results.md``.
 
-    python training/experiments/pretrain_finetune.py --out runs/pretrain-finetune \
-        --base runs/ssdlite-rcll/weights/best.pt --shift-images 1000 --sizes 50 200 \
-        --budget 1600
-    # a stronger base and a fine-tuning rate a tenth of the from-scratch one:
-    python training/experiments/pretrain_finetune.py --out runs/pretrain-finetune-2 \
-        --base runs/ssdlite-rcll-stage2-full/weights/best.pt --shift-images 1000 \
-        --sizes 50 200 --budget 1200 --arms head all --lr 0.0003
+    python studies/pretrain_finetune.py --out runs/pretrain-finetune \
+        --base runs/fast/weights/best.pt --shift-images 1000 --sizes 50 200 \
+        --budget 1200 --arms head all scratch
+    # a fine-tuning rate a tenth of the from-scratch one:
+    python studies/pretrain_finetune.py --out runs/pretrain-finetune-2 \
+        --base BASE.pt --shift-images 1000 --sizes 50 200 --budget 1200 \
+        --arms head all --lr 0.0003
 """
 
 from __future__ import annotations
@@ -43,11 +43,11 @@ from detservo.datasets.synth import synthesize
 from detservo.evaluation.metrics import evaluate
 from detservo.export.torch_model import load_torch_model
 from detservo.training.loop import train
-from detservo.training.predict import predict_split
 from detservo.training.recipe import TrainRecipe, load_recipe
+from detservo.training.split_predictions import predict_split
 
 HERE = Path(__file__).resolve().parent
-RECIPE = HERE.parent / "ssdlite-rcll.yaml"
+RECIPE = HERE.parent / "training" / "fast.yaml"
 
 
 def subset(src: Path, dst: Path, k: int) -> Path:
@@ -107,7 +107,9 @@ def main() -> None:
     if args.base is None and not base_data.exists():
         synthesize(base_data, args.base_images, seed=101)
     if not shift_data.exists():
-        synthesize(shift_data, args.shift_images, seed=202, config=HERE / "shifted-domain.yaml")
+        synthesize(
+            shift_data, args.shift_images, seed=202, config=HERE / "configs" / "shifted-domain.yaml"
+        )
     recipe = from_dict(
         TrainRecipe,
         {

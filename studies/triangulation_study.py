@@ -12,7 +12,7 @@ With ``--rendered`` the ground truth is the renderer instead (:mod:`detservo.sce
 the objects as the synthetic world builds them, their label boxes from the rendered
 instance buffer (pixel-quantised, partly occluded by the machine's own parts).
 
-Run: ``python -m detservo.servo.triangulation_study [--rendered] [--json] [--draws N]
+Run: ``python studies/triangulation_study.py [--rendered] [--json] [--draws N]
 [--seed S]``.
 """
 
@@ -29,7 +29,8 @@ import numpy as np
 from detservo.errors import DetservoError
 from detservo.geometry.triangulate import triangulate
 
-#: Paper-era camera (reference doc section 4): 640 x 480, no distortion.
+#: The paper-era gripper camera (the robot configuration of the paper's time): 640 x 480,
+#: no distortion.
 K_PAPER = np.array([[618.43, 0.0, 312.16], [0.0, 618.43, 235.06], [0.0, 0.0, 1.0]])
 IMAGE_SIZE = (640, 480)
 
@@ -43,7 +44,7 @@ class StudyObject:
     depth: float = 0.0  # a face given depth is a 3D box behind it (the scene's labels)
 
 
-#: Sizes: workpiece from the reference doc; the faces' heights are detservo's choice
+#: Sizes: the workpiece's as in datasets/rcll.yaml; the faces' heights are detservo's choice
 #: (the box height of the belt end and of the slide front; only "exact" uses them).
 OBJECTS = (
     StudyObject("workpiece", "cylinder", 0.040, 0.025),

@@ -18,7 +18,7 @@ edge from the true box's (pixels, u1 v1 u2 v2) and the width and height ratios, 
 median |error| and bias per cue, the correlation of the two cues' errors, and the
 inverse-variance fusion's error.
 
-    python training/experiments/depth_cue_study.py --model export/ssdlite-rcll.onnx \
+    python studies/depth_cue_study.py --model export/ssdlite-rcll.onnx \
         --attempts 30 --out runs/depth-cues.json
 """
 
@@ -34,11 +34,11 @@ import numpy as np
 from box_width_study import best_match  # this folder: the same box match
 
 from detservo.geometry.triangulate import triangulate
-from detservo.servo.benchmark import _detector, bench_config, load_protocol
-from detservo.servo.benchmark import attempts as bench_attempts
-from detservo.servo.oracle import rigid_inverse
 from detservo.servo.robot import load_robot
-from detservo.servo.sim import Simulation
+from detservo.sim.bench import _detector, bench_config, load_protocol
+from detservo.sim.bench import attempts as bench_attempts
+from detservo.sim.oracle import rigid_inverse
+from detservo.sim.simulation import Simulation
 
 WORKPIECE = 0
 

@@ -3,16 +3,17 @@
 The question behind the servo's dither (``tracking.dither_px``, docs/SERVO.md section 2):
 a one-stage detector's box depends on where the object falls on its anchor grid, so the
 same frame shifted by a fraction of a stride gives a box with another error. For every
-frame of a labelled dataset (the servo's own frames: ``servo_frames_dataset.py``) this
-runs the exported model on the frame as it is, mirrored left-right, and shifted by
-``(+-s, 0)`` and ``(0, +-s)`` pixels (edges repeated, :func:`detservo.servo.dither.shift_frame`),
-maps the boxes back, and fuses each plain box with the same class's best-overlapping box
+frame of a labelled dataset (the servo's own frames, as
+``training/experiments/servo_frames_dataset.py`` writes them) this runs the exported
+model on the frame as it is, mirrored left-right, and shifted by ``(+-s, 0)`` and
+``(0, +-s)`` pixels (edges repeated, :func:`detservo.servo.dither.shift_frame`), maps the
+boxes back, and fuses each plain box with the same class's best-overlapping box
 (IoU > 0.5) of each other view by the coordinate mean. Against each ground-truth box it
 reports the best-matching (IoU >= 0.3) predicted box's width error ``w / w_true - 1``,
 by class and true width: the median and 90th percentile of its magnitude, for the plain
 box, the mirror fusion, the four-shift fusion and both.
 
-    python training/experiments/shift_average_study.py --data datasets/rcll-servo-frames \
+    python studies/shift_average_study.py --data datasets/rcll-servo-frames \
         --splits val test --shift 8 --out runs/shift-average-8.json
 """
 
