@@ -1,4 +1,4 @@
-# The RoboCup 2022 Grasping Challenge (reference doc, section 11): on the challenge
+# The RoboCup 2022 Grasping Challenge (Tschesche et al., Section 4.2): on the challenge
 # layout, carry a workpiece from each machine's output to the same machine's input,
 # three times per machine (a human puts a new one at the output). One chained run:
 # every task starts where the previous one ended (odometry restarts from the true

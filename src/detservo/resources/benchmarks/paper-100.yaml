@@ -1,4 +1,5 @@
-# The paper's benchmark (reference doc, section 11; fawkes-robotino evaluate_vs.lua /
+# The paper's benchmark (Tschesche et al., Section 4.2; the start poses and the task
+# order are those of the team's evaluation skills, fawkes-robotino evaluate_vs.lua /
 # evaluate_icp.lua): 10 start poses x 10 tasks (7 picks, 3 puts) on C-BS, C-CS1 and
 # C-RS1 of the evaluation layout. Attempt k is start k // 10, task k % 10, so
 # `--attempts N` takes the first N. Each attempt is independent: a put starts with the

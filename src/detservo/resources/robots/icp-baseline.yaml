@@ -1,9 +1,10 @@
-# The open-loop baseline of `detservo bench --method open-loop`, modelled on the paper's
-# ICP pipeline (reference doc, section 12): stop, LiDAR line fit for the machine pose,
-# drive there blind; stop, depth point cloud (RANSAC plane + ICP) for the belt / slide /
-# shelf pose, drive there blind, grasp blind. Every figure here is detservo's choice
-# (the paper states none); each measurement costs its standstill time and carries its
-# error. Loaded by detservo.servo.openloop.load_baseline (strict keys). SI units.
+# The open-loop baseline of `detservo bench --method open-loop`, modelled on the ICP
+# pipeline the paper compares against (Tschesche et al., Sections 2 and 4.2): stop, LiDAR
+# line fit for the machine pose, drive there blind; stop, depth point cloud (RANSAC plane
+# + ICP) for the belt / slide / shelf pose, drive there blind, grasp blind. Every figure
+# here is detservo's choice (the paper states none); each measurement costs its
+# standstill time and carries its error. Loaded by detservo.sim.openloop.load_baseline
+# (strict keys). SI units.
 lidar:                        # simulated 2D laser scanner at the base origin, ray-cast against the machine footprints
   standstill_s: 1.0           # s, stop + scan accumulation + line fit
   fov: 4.18879                # rad (240 deg)

@@ -1,10 +1,11 @@
-# Robotino 3 with the Carologistics 3-axis gripper, paper era (2022).
-# Source: /work/shared/reference/rcll-domain-facts.md (sections 4, 7-10), which cites the
-# team's public robot config. Values detservo had to choose are marked "detservo choice".
-# SI units throughout: m, s, rad.
+# Robotino 3 with the Carologistics 3-axis gripper, as in Tschesche et al. (2022).
+# The values are the paper's (Sections 3.1-3.3) and those of the team's public robot
+# code and configuration of that time (fawkes-robotino: camera calibration, object
+# tracking, the skills motor_move and manipulate_wp, the gripper's stepper settings).
+# Values neither states are marked "detservo choice". SI units throughout: m, s, rad.
 name: robotino
 
-camera:                       # section 4
+camera:                       # the colour camera on the gripper, as calibrated on the robot
   width: 640                  # px
   height: 480                 # px
   fx: 618.43                  # px
@@ -12,10 +13,10 @@ camera:                       # section 4
   cx: 312.16                  # px
   cy: 235.06                  # px
   rate_hz: 30.0               # 1/s, colour stream
-  dist: [0.0, 0.0, 0.0, 0.0, 0.0]          # k1 k2 p1 p2 k3 (OpenCV order) of the frames; paper era: no distortion model
+  dist: [0.0, 0.0, 0.0, 0.0, 0.0]          # k1 k2 p1 p2 k3 (OpenCV order) of the frames; zeros: no distortion model, as the robot's calibration has none
   camera_from_carriage: [0.07, -0.004, 0.0375]  # m, base axes (x fwd, y left, z up)
 
-base:                         # section 8 (paper Section 3.2, skill motor_move)
+base:                         # the base P law (the paper, Section 3.2; skill motor_move)
   control_period_s: 0.066     # s, servo loop at about 15 Hz
   x:
     v_max: 0.35               # m/s
@@ -38,22 +39,22 @@ base:                         # section 8 (paper Section 3.2, skill motor_move)
     decel_distance: 0.15      # rad
     decel_factor: 5.0         # 1, gain 1.87 1/s
     tolerance: 0.010          # rad
-  drive:                      # the drive's own ramps
+  drive:                      # the drive's own ramps (the Robotino's motor controller)
     trans_accel: 0.4          # m/s^2
     trans_decel: 1.5          # m/s^2
     rot_accel: 1.6            # rad/s^2
     rot_decel: 3.2            # rad/s^2
     cycle_s: 0.02             # s
-    top_speed: 0.6            # m/s
+    top_speed: 0.6            # m/s, practical top speed
     radius: 0.225             # m, footprint for collisions
 
-gripper:                      # section 9
+gripper:                      # 3-axis Cartesian gripper on stepper motors (the paper, Section 3.2)
   max_speed_steps: 4000.0     # steps/s
   accel_steps: 7000.0         # steps/s^2 (microstepping 2 is included in steps_per_m)
   x: {steps_per_m: 133300.0, travel_min: 0.0, travel_max: 0.115}      # steps/m, m, m
   y: {steps_per_m: 200000.0, travel_min: -0.0375, travel_max: 0.0375}
   z: {steps_per_m: 266700.0, travel_min: 0.0, travel_max: 0.057}
-  origin_in_base: [0.183, 0.0, 0.893]   # m, end effector at axes (0, 0, 0) (section 7 default)
+  origin_in_base: [0.183, 0.0, 0.893]   # m, end effector at axes (0, 0, 0): the robot's default end-effector position
   carriage_from_end_effector: [-0.25, 0.0, 0.0]  # m, detservo choice: puts the camera 0.18 m behind the fingers, so the belt end stays in view at a put
   home: [0.0, 0.0, 0.03]      # m, detservo choice
   resend_moving: [0.010, 0.001, 0.0015]  # m, re-send threshold while moving
@@ -61,11 +62,11 @@ gripper:                      # section 9
   aligned_tolerance: [0.005, 0.001, 0.001]  # m, "aligned" (x/y/z)
   finger_time_s: 0.5          # s, detservo choice: time to open or close the fingers
 
-tracking:                     # section 6
+tracking:                     # the target filter (the team's object tracking)
   gate_m: 0.4                 # m, nearest detection taken only within this of the gate centre
   gate_on: expected           # gate centre: "expected" (from the machine pose) or "estimate"
   weights: [0.4, 0.3, 0.15, 0.1, 0.05]   # 1, newest first
-  on_miss: skip               # "expected" (paper era: feed the expected position) or "skip"
+  on_miss: skip               # "expected" (feed the expected position, as the reference filter does) or "skip" (the average stays over the last accepted positions)
   method: exact               # triangulation: "paper" or "exact"
   workpiece_class: workpiece
   conveyor_class: conveyor
@@ -75,10 +76,10 @@ tracking:                     # section 6
   median_while_standing: true # detservo choice: while the base stands (fine-tune), the geometric
                               # median of every measurement since it stopped (false: the paper)
   dither_px: 8                # px, detservo choice: fine-tune frame k goes to the detector shifted by the k-th
-                              # offset of (0,0), (d,0), (-d,0), (0,d), (0,-d) (0: never shifted; docs/SERVO.md section 2)
+                              # offset of (0,0), (d,0), (-d,0), (0,d), (0,-d) (0: never shifted; detservo.servo.dither)
   slide_depth: 0.0            # m, the slide label's sides are hidden by the slide walls: seen as a flat face
 
-targets:                      # section 7
+targets:                      # target-pose offsets (the paper, Section 3.1; skill manipulate_wp)
   pick_z: 0.035               # m above the workpiece's bottom centre
   put_conveyor_z: 0.05        # m above the belt end
   put_slide_z: 0.0275         # m above the slide front
@@ -88,7 +89,7 @@ targets:                      # section 7
   min_base_clearance: 0.01    # m, detservo choice: the base target moves back along the normal to keep
                               # this from the machine's footprint (a belt pick leaves about 0.02 m)
 
-sequencing:                   # section 10
+sequencing:                   # task sequencing (the paper, Section 3.3; skill manipulate_wp)
   search_min_seen: 3          # frames in a row ("more than 2")
   search_pose_tolerance_m: 0.2       # m
   search_pose_tolerance_rad: 0.1     # rad
@@ -105,9 +106,8 @@ sequencing:                   # section 10
   grasp_step_timeout_s: 8.0   # s, detservo choice
   max_searches: 4             # detservo choice: Search entered more often: Failed
   preposition_while_navigating: false  # true: once the target is seen on the way to the search pose,
-                              # the gripper heads for its pre-position (false: home; the paper). Off: on the
-                              # bench it saved 0.41 s of the mean but widened the picks' grasp error
-                              # (median 1.85 -> 2.63 mm, worst 6.43 -> 9.35 mm of the 10 allowed; RESULTS.md)
+                              # the gripper heads for its pre-position; false: it waits at home (the paper).
+                              # Off: it shortens an attempt by under a second and widens the picks' grasp error
   search_scan:                # m, gripper (x, y) visited in turn at the search pose while the
     - [0.1, 0.0]              # target is not seen (z at home); detservo choice: forward
     - [0.1, 0.03]             # first (nearer, larger, lower in the image), then sideways

@@ -1,6 +1,7 @@
-# The RoboCup 2022 Grasping Challenge layout (reference doc, section 11): three
+# The RoboCup 2022 Grasping Challenge layout (Tschesche et al., Section 4.2): three
 # machines on the 5 m x 5 m challenge track; a base is carried from each
 # machine's output to its input, three times per machine.
+# Poses in the map frame: x, y in metres, yaw in radians.
 name: grasping-challenge
 description: "Grasping Challenge: output -> input of the same machine, 3 times per machine"
 team: cyan

@@ -1,5 +1,6 @@
-# The paper's evaluation layout (reference doc, section 11; fawkes-robotino
-# evaluate_vs.lua): three machines of team cyan on the main track (14 m x 8 m).
+# The paper's evaluation layout (Tschesche et al., Section 4.2 and Figure 4; the poses
+# are those of the team's evaluation skill, fawkes-robotino evaluate_vs.lua): three
+# machines of team cyan on the main track (14 m x 8 m).
 # Poses in the map frame: x, y in metres, yaw in radians.
 name: paper-evaluation
 description: "Machines of the paper's 100-task benchmark (7 picks, 3 puts from 10 start poses)"
