@@ -10,7 +10,6 @@ __version__ = "0.1.0"
 import os as _os
 
 # OpenMP threads that spin while waiting for work starve the DataLoader workers and any
-# other process on a small CPU: beside other work on 2 cores an SSDlite train step ran at
-# 1.6-1.9 images/s passive against 0.3-0.4 spinning (docs/TRAINING.md). Takes effect
-# only when detservo is imported before torch; an explicit setting wins.
+# other process on a small CPU, so they wait passively. Takes effect only when detservo
+# is imported before torch; an explicit setting wins.
 _os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")

@@ -1,8 +1,8 @@
 """Online augmentation: a torch Dataset that augments a split's images as they are read.
 
 Each item is a :class:`detservo.datasets.Sample` whose image, boxes and labels have
-been through the recipe's pipeline (``annotations`` is empty: the COCO records no
-longer describe the augmented boxes). Use :func:`worker_init_fn` with a
+been through the recipe's pipeline (``annotations`` is empty: the COCO records do not
+describe the augmented boxes). Use :func:`worker_init_fn` with a
 ``torch.utils.data.DataLoader`` so that each worker draws its own stream: worker w
 reseeds its copy of the pipeline from ``SeedSequence([seed, torch_worker_seed])``,
 where torch's worker seed is ``base_seed + w`` and ``base_seed`` comes from the

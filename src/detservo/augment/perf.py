@@ -20,8 +20,8 @@ from detservo.augment.pipeline import augment_sample, build_pipeline
 from detservo.perf import PerfRow, median_time
 
 RECIPES = Path(__file__).resolve().parents[3] / "training"
-# No training benchmark exists yet; the task brief quotes SSDlite-320 fine-tuning on a
-# CPU at about 8-11 images/s. Replace by the training stage's row once it is measured.
+# A typical SSDlite-320 CPU fine-tuning rate, images/s: the yardstick the augmentation
+# rate is compared with (the training group of ``detservo perf`` measures the real one).
 TRAINING_IMAGES_PER_S = (8.0, 11.0)
 
 
@@ -60,7 +60,7 @@ def run(quick: bool = False) -> list[PerfRow]:
                 f"{path.name}, {n} images 640x480 in memory, 5 boxes; images per CPU-second, "
                 f"median of {repeats} (wall clock: {wall_rate:.0f} images/s); "
                 f"{rate / hi:.0f}-{rate / lo:.0f}x the ~{lo:.0f}-{hi:.0f} images/s of SSDlite-320 "
-                "CPU training (task brief figure, not measured here; target >= 5x)"
+                "CPU training (an assumed figure, not measured here; target >= 5x)"
             )
             rows.append(PerfRow("augment", f"augment {name} recipe", rate, "images/s", 1, detail))
     finally:

@@ -9,7 +9,8 @@ killed run leaves no dataset at ``--out``.
 
 Every image record carries ``camera`` (K, dist, T_world_camera) and ``synth``
 (seed, index, layout, target); every annotation ``object`` (T_world_object,
-size), ``visibility`` and ``truncated`` (DESIGN.md).
+size), ``visibility`` and ``truncated`` (the canonical dataset contract of
+docs/ARCHITECTURE.md).
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """``detservo eval``: score one or more models (or a predictions file) on a split, write the report.
 
-Output folder: ``metrics.json`` (DESIGN.md schema), ``report.md``, predictions in the
-COCO results format (``predictions.json``, or ``predictions-NAME.json`` per model when
-there are several), ``pr-NAME-iou50.png`` and ``confusion-NAME.png``.
+Output folder: ``metrics.json`` (the eval JSON of docs/ARCHITECTURE.md), ``report.md``,
+predictions in the COCO results format (``predictions.json``, or ``predictions-NAME.json``
+per model when there are several), ``pr-NAME-iou50.png`` and ``confusion-NAME.png``.
 """
 
 from __future__ import annotations

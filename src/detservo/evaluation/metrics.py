@@ -1,6 +1,7 @@
 """The evaluation table from ground truth and detections (COCO results format).
 
-``darknet`` block (the paper's Table 1, ``../shared/reference/detection-metrics.md``):
+``darknet`` block (the paper's Table 1, as darknet's ``detector map`` computes it in
+AlexeyAB's fork, ``validate_detector_map``):
 per IoU threshold t in {0.5, 0.75}, AP per class with the darknet match rule
 (IoU > t, no fall-back, score > 0.005) and all-point interpolation; mAP over all
 classes (a class without ground truth counts 0); precision, recall, F1 and average

@@ -1,4 +1,4 @@
-"""detservo.export: ONNX export, parity check, INT8, the handoff card (see DESIGN.md).
+"""detservo.export: ONNX export, parity check, INT8, the handoff card (robot-side contract).
 
 torch-free at import: :mod:`.card` and :mod:`.runtime` are what the robot side uses;
 :mod:`.onnx_export`, :mod:`.graph`, :mod:`.torch_model` need torch (the ``train`` extra).

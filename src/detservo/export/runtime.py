@@ -186,7 +186,7 @@ class OnnxModel:
         if x.shape[:2] != (self.height, self.width):
             x = cv2.resize(x, (self.width, self.height), interpolation=cv2.INTER_LINEAR)
         # scaled after the resize: the interpolation is linear, so only float rounding
-        # changes, and the multiply runs on the small image (a 640 x 480 frame: 4.0 -> 0.9 ms)
+        # changes, and the multiply runs on the model's input, not on the larger frame
         x *= np.float32(self.scale)
         x = np.ascontiguousarray(x.transpose(2, 0, 1))
         return x[None] if self.graph == "ssd-raw" else x

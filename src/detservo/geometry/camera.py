@@ -29,7 +29,7 @@ from detservo.errors import DetservoError
 from detservo.geometry.transforms import invert, is_rigid, transform_points
 
 PAPER_INTRINSICS = (618.43, 618.43, 312.16, 235.06)
-"""(fx, fy, cx, cy) of the paper-era camera at 640 x 480 (reference doc, section 4)."""
+"""(fx, fy, cx, cy) of the paper-era camera at 640 x 480 (the robot's calibration, px)."""
 
 
 @dataclass(frozen=True)
@@ -146,7 +146,7 @@ class Camera:
 
     # --- records ----------------------------------------------------------------------
     def to_record(self) -> dict[str, Any]:
-        """The ``camera`` field of a synthetic image record (DESIGN.md contract)."""
+        """The ``camera`` field of a synthetic image record: ``{"K", "dist", "T_world_camera"}``."""
         return {
             "K": self.K.tolist(),
             "dist": list(self.dist),

@@ -1,7 +1,7 @@
 """Convex solid primitives of the synthetic world and their faces seen from a camera.
 
 Every primitive has a pose ``T_world`` whose frame sits at the centre of the
-primitive's bottom face, z up (the DESIGN.md object-frame convention), a colour
+primitive's bottom face, z up (the object frame of the synthetic annotations), a colour
 (linear RGB in 0..1) and the instance id of the scene object it belongs to.
 
 - :class:`Box`: x in [-sx/2, sx/2], y in [-sy/2, sy/2], z in [0, sz].

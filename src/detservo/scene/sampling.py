@@ -66,7 +66,7 @@ class SceneConfig:
     extra_machines: tuple[int, int] = (0, 3)
     workpiece_probability: float = 0.5  # each belt end / shelf slot / slide holds one
     # each workpiece is a bare base (no ring, no cap) with this probability, else 0-3
-    # rings and a cap with probability 0.6; 0 draws nothing extra (older datasets)
+    # rings and a cap with probability 0.6; 0 draws no extra random number
     bare_workpiece_probability: float = 0.0
     floor_workpieces: tuple[int, int] = (0, 2)
     distractors: tuple[int, int] = (1, 5)
@@ -101,7 +101,7 @@ class SampledScene:
 
 def _random_workpiece(world, T, rng, cv, bare=0.0, name="workpiece"):
     """A random workpiece; a bare base with probability ``bare`` (drawn only when > 0, so
-    that a config without it draws the same scenes as before the option existed)."""
+    that ``bare`` = 0 leaves the random stream, and so the scenes, as without the key)."""
     base = str(rng.choice(list(W.BASE_COLOURS)))
     if bare > 0.0 and rng.random() < bare:
         return W.add_workpiece(world, T, base, (), None, rng=rng, colour_variation=cv, name=name)

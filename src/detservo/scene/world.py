@@ -6,10 +6,11 @@ each object has an instance id (1, 2, ...; 0 is the background), a kind, a pose
 (sx, sy, sz) in metres. The kinds ``workpiece``, ``conveyor`` and ``slide`` are the
 labelled classes (ids 0, 1, 2, the paper's order).
 
-Machine frame (reference doc, section 1): origin on the floor below the belt
-centre, x along the belt from the output face (x = -0.175 m) to the input face
-(x = +0.175 m), y along the long side (footprint 0.35 m x 0.70 m), z up. The belt
-top is at 0.90 m; the belt is 0.030 m wide between guide rails 0.045 m apart.
+Machine frame (the one the team's robot code places the belt ends in; sizes from the
+RCLL rulebook): origin on the floor below the belt centre, x along the belt from the
+output face (x = -0.175 m) to the input face (x = +0.175 m), y along the long side
+(footprint 0.35 m x 0.70 m), z up. The belt top is at 0.90 m; the belt is 0.030 m wide
+between guide rails 0.045 m apart.
 
 Labelled parts, as concrete 3D boxes:
 
@@ -99,7 +100,7 @@ class SceneObject:
         return LABEL_CLASSES.index(self.kind) if self.kind in LABEL_CLASSES else None
 
     def to_record(self) -> dict:
-        """The ``object`` field of an annotation (DESIGN.md contract)."""
+        """The ``object`` field of an annotation: ``{"T_world_object": 4x4, "size": [sx, sy, sz]}``."""
         return {
             "T_world_object": self.T_world_object.tolist(),
             "size": [float(s) for s in self.size],

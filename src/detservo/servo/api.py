@@ -8,22 +8,22 @@ velocity command (base frame), the navigation goal while searching, the gripper 
 state and the reason for it. The simulator is one such driver; docs/SERVO.md shows a
 real robot's loop.
 
-Search scan (``sequencing.search_scan``, detservo's addition to the paper's Search):
-once navigation reports it has arrived (``nav_status="reached"``), while the target is
-not seen, the gripper visits the listed (x, y) axis positions in turn, z at home. The
-camera rides on the x/y carriages, so each point shows the target from another place
-(y: sideways by ``fx dy / Z`` px at depth ``Z``; x: nearer, larger and lower in the
-image). A detector's score for one object depends on where in the image it falls; a
-target that scores under the threshold from one place may score above it from another.
-The scan holds the point it is heading for while the target is seen, so the frames that
-confirm it are not cut short; with no points the gripper waits at home.
+The gripper during Search: two settings of :class:`~detservo.servo.robot.SequencingConfig`
+that the paper's Search (Section 3.3) does not have.
 
-Pre-positioning on the way (``sequencing.preposition_while_navigating``, detservo's
-addition): once the target has been seen while navigation still drives to the search
-pose, the gripper heads for MoveBaseAndGripper's pre-position (the gripper target seen
-from the base target, from the current estimate) until navigation arrives or Search ends,
-through missed frames too. The gripper's x axis is the slowest part of the approach
-(about 0.1 m at 0.03 m/s), so it starts earlier.
+- ``search_scan``: once navigation has arrived (``nav_status="reached"``) and while the
+  target is not seen, the gripper visits the listed (x, y) axis positions in turn, z at
+  home; with no points it waits at home. The camera rides on the x/y carriages, so each
+  point shows the target from another place (y: sideways by ``fx dy / Z`` px at depth
+  ``Z``; x: nearer, larger and lower in the image). A detector's score for one object
+  depends on where in the image it falls, so a target that scores under the threshold
+  from one place may score above it from another. The scan holds the point it is heading
+  for while the target is seen, so the frames that confirm it are not cut short.
+- ``preposition_while_navigating``: once the target has been seen while navigation still
+  drives to the search pose, the gripper heads for MoveBaseAndGripper's pre-position (the
+  gripper target seen from the base target, from the current estimate) until navigation
+  arrives or Search ends, through missed frames too. The gripper's x axis is the slowest
+  part of the approach (about 0.1 m at 0.03 m/s), so it starts before MoveBaseAndGripper.
 
 All the maths lives in the small modules this one wires together:
 :mod:`~detservo.servo.tracking` (triangulation + filter), :mod:`~detservo.servo.targets`
@@ -84,7 +84,8 @@ class ObjectClass:
     height: float | None
 
 
-#: The paper's three classes (reference doc section 3); faces' heights: detservo's choice.
+#: The paper's three classes (Section 4.1) with the widths the team's robot triangulates
+#: with; the faces' heights are detservo's choice.
 RCLL_CLASSES = (
     ObjectClass("workpiece", 0.040, 0.025),
     ObjectClass("conveyor", 0.030, 0.020),

@@ -1,7 +1,7 @@
 """Controllers: the base's per-axis P law and the gripper's stepper ramp.
 
-Base (paper Section 3.2, reference doc section 8)
--------------------------------------------------
+Base (the paper, Section 3.2; the team's skill motor_move)
+----------------------------------------------------------
 Per axis ``k`` in {x, y, yaw} of the base frame, with error ``e_k`` (m or rad) between
 the target and the current pose and ``t`` the time since the motion started (s):
 

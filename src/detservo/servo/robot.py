@@ -3,9 +3,9 @@
 Every number the servo uses lives here, with its unit; the YAML is loaded with
 :func:`detservo.config.load_config` (strict keys: a misspelt key is an error naming it
 and the file). Values are checked once, at construction; nothing falls back silently.
-The defaults of ``resources/robots/robotino.yaml`` follow the reference doc
-(``rcll-domain-facts.md``, sections 4 and 7-10); the few values detservo had to choose
-are marked there.
+The values of ``resources/robots/robotino.yaml`` are the paper's (Sections 3.1-3.3) and
+those of the team's robot code and configuration at the paper's time; the few values
+neither states are detservo's and marked as such in the file.
 """
 
 from __future__ import annotations
@@ -191,7 +191,7 @@ class GripperConfig:
 
 @dataclass(frozen=True)
 class TrackingConfig:
-    """Tracking filter (reference doc section 6)."""
+    """Tracking filter (:mod:`detservo.servo.tracking`): gate (m), moving-average weights, misses."""
 
     gate_m: float
     weights: tuple[float, ...]  # newest first
@@ -225,7 +225,7 @@ class TrackingConfig:
 
 @dataclass(frozen=True)
 class TargetOffsetsConfig:
-    """Target-pose offsets (reference doc section 7), metres."""
+    """Target-pose offsets (:mod:`detservo.servo.targets`; the paper, Section 3.1), metres."""
 
     pick_z: float
     put_conveyor_z: float
@@ -246,7 +246,7 @@ class TargetOffsetsConfig:
 
 @dataclass(frozen=True)
 class SequencingConfig:
-    """Task sequencing thresholds (reference doc section 10)."""
+    """Task sequencing thresholds (:mod:`detservo.servo.sequencing`; the paper, Section 3.3)."""
 
     search_min_seen: int  # frames in a row
     search_pose_tolerance_m: float

@@ -1,5 +1,5 @@
-"""Task sequencing: which sub-task runs, and why it changed (paper Section 3.3,
-reference doc section 10).
+"""Task sequencing: which sub-task runs, and why it changed (the paper, Section 3.3 and
+Figure 2; thresholds as in the team's skill manipulate_wp).
 
 States and transitions (thresholds from :class:`~detservo.servo.robot.SequencingConfig`):
 

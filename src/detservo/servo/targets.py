@@ -1,7 +1,7 @@
 """Tasks, machine interfaces and the target poses of base and gripper.
 
-Machine frame (reference doc section 1, as in :mod:`detservo.scene.world`): origin below
-the belt centre, x along the belt from the output face (-x) to the input face (+x), z up.
+Machine frame (as in :mod:`detservo.scene.world`): origin below the belt centre, x along
+the belt from the output face (-x) to the input face (+x), z up.
 Each task has a *support point*, the spot on the supporting surface where the target
 is (defaults of :class:`MachineGeometry`, matching the scene's world):
 
@@ -24,8 +24,9 @@ input face, ``machine_yaw`` for the output face). With ``p`` the support point (
     search pose      (c + o m + search_distance (-n), yaw(n)), c the machine centre,
                      m the face's lateral axis, o the support point's lateral offset.
 
-The search pose is laterally aligned with the interface (detservo's choice: the doc's
-pose on the machine centre line would put the slide, 0.28 m off centre, out of view).
+The search pose is laterally aligned with the interface (detservo's choice: the team's
+robot puts it on the machine centre line, which leaves the slide, 0.28 m off centre, out
+of view).
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ PLACES = ("input", "output", "shelf-left", "shelf-middle", "shelf-right", "slide
 @dataclass(frozen=True)
 class MachineGeometry:
     """Support points of an MPS in its own frame (m); defaults as in
-    :mod:`detservo.scene.world` (the robot config of the reference doc has belt 0.895 m).
+    :mod:`detservo.scene.world` (the team's robot configuration has the belt at 0.895 m).
     Shelf slots are named as seen by the robot facing the input face (machine -y is on
     its left)."""
 

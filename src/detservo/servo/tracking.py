@@ -1,4 +1,4 @@
-"""Tracking the target across frames (reference doc section 6).
+"""Tracking the target across frames: the reference robot's filter (1-4), a standing median (5).
 
 1. Seed: when tracking starts, the expected position (from the known machine pose,
    :mod:`detservo.servo.targets`) fills the filter's history.
@@ -14,9 +14,9 @@
 4. Smooth: a weighted moving average over the last N positions, newest first,
    ``p = sum_i w_i p_i / sum_i w_i`` (weights 0.4, 0.3, 0.15, 0.1, 0.05). A frame without
    an accepted measurement either feeds the expected position (``on_miss="expected"``,
-   the paper-era filter) or is skipped (``on_miss="skip"``), and the misses in a row are
-   counted.
-5. Standing (``median_while_standing``, detservo's addition): while the base stands, the
+   as the reference filter does) or is skipped (``on_miss="skip"``: the average stays over
+   the last N accepted positions), and the misses in a row are counted.
+5. Standing (``median_while_standing``, not in the paper): while the base stands, the
    object cannot move in the odometry frame (odometry drifts only while the base moves),
    so the measurements since the base stopped, ``p_1 .. p_n``, are all of one fixed
    point, and their geometric median
@@ -25,10 +25,10 @@
 
    replaces the moving average once ``n`` reaches the number of weights. The gripper
    still moves the camera, so the views differ along the way and so do their errors: a
-   detector's error grows and changes sign with range (RESULTS.md, the bench), and a
-   few frames are far off. The median, unlike the mean, is not pulled by such a tail,
-   and it uses every frame instead of the last five. The moving average keeps running
-   underneath and takes over when the base moves.
+   detector's error grows and changes sign with range, and a few frames are far off.
+   The median, unlike the mean, is not pulled by such a tail, and it uses every frame
+   instead of the last five. The moving average keeps running underneath and takes over
+   when the base moves.
 """
 
 from __future__ import annotations

@@ -30,9 +30,9 @@ def run_sim(
     score: float | None = None,
 ) -> tuple[SimResult, list[Path]]:
     """Run one attempt from start pose ``start`` of ``protocol``; write into ``out``:
-    ``sim.json`` (DESIGN.md sim schema plus the per-cycle trace), ``trajectory.png``,
-    ``errors.png``, ``states.png`` (with matplotlib) and with ``video`` ``camera.mp4``
-    (or ``.gif``)."""
+    ``sim.json`` (:meth:`~detservo.sim.simulation.SimResult.to_json`, with the per-cycle
+    trace), ``trajectory.png``, ``errors.png``, ``states.png`` (with matplotlib) and with
+    ``video`` ``camera.mp4`` (or ``.gif``)."""
     proto = load_protocol(protocol)
     if not 0 <= start < len(proto.starts):
         raise DetservoError(f"--start must be 0..{len(proto.starts) - 1}, got {start}")

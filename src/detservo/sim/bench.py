@@ -265,7 +265,8 @@ def summarize(rows: list[dict]) -> dict:
 def results_json(
     proto: Protocol, results: dict[str, list[dict]], detector: dict | None = None
 ) -> dict:
-    """The bench JSON of DESIGN.md, plus the per-kind breakdown and, when given, the
+    """The bench JSON, ``{"protocol", "methods": {method: {"attempts", "successes",
+    "mean_time_s", "median_time_s"}}}``, plus the per-kind breakdown and, when given, the
     detector (:func:`detector_info`)."""
     methods = {}
     for m, rows in results.items():

@@ -1,4 +1,4 @@
-"""The open-loop baseline, modelled on the paper's ICP pipeline (reference doc, section 12).
+"""The open-loop baseline, modelled on the ICP pipeline the paper compares against (Section 2).
 
 Phases (every parameter in ``resources/robots/icp-baseline.yaml``):
 

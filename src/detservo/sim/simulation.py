@@ -24,7 +24,7 @@ gripper, true frame; machine coordinates ``(x_m, y_m)``):
   (0.010 m) from the workpiece axis and ``bottom - pick_z_below <= p_z <= top``
   (``pick_z_below`` = 0.02 m: the shipped config's "down" pose is clamped at z travel 0,
   which puts ``p`` 7 mm under the workpiece's bottom). The workpiece is then held:
-  its pose follows ``p`` and the oracle no longer reports it.
+  its pose follows ``p`` and the oracle stops reporting it.
 - *put* succeeds when, as the fingers open, the held workpiece's centre ``p_xy`` is
   within the surface's bounds (belt end: ``L - 0.06 <= s x_m <= L - r + 0.005``,
   ``|y_m| <= 0.01``; slide: ``0.15 <= x_m <= 0.245``, ``|y_m - o_slide| <= 0.012``;
@@ -138,7 +138,7 @@ class SimResult:
     method: str
 
     def to_json(self) -> dict:
-        """The sim log (DESIGN.md schema plus details)."""
+        """The sim log: ``{"success", "time_s", "task", "start", "transitions"}`` plus details."""
         return {
             "success": self.success,
             "time_s": self.time_s,

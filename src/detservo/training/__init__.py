@@ -1,1 +1,7 @@
-"""detservo.training (see DESIGN.md)."""
+"""The training stage: torchvision detectors by name, the fine-tuning loop, checkpoints.
+
+:mod:`.registry` builds a model and fits its class head; :mod:`.recipe` is the strict
+``training/*.yaml`` schema; :mod:`.loop` is ``detservo train`` (one process or many under
+torchrun, :mod:`.distributed`); :mod:`.checkpoint` writes and reads plain-data checkpoints.
+Needs the ``train`` extra (torch, torchvision).
+"""

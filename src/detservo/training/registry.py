@@ -134,8 +134,7 @@ def set_inference_limits(
     MobileNetV3 builder does (150): the top N anchors per feature level before the RPN's
     NMS, the top N boxes per image after it. The box head's two fully connected layers cost
     about 26 MFLOP per proposal, so at 1000 proposals they outweigh the backbone on a
-    640 x 480 frame several times over (the accurate tier's export ran 0.6, 3.5 and 8.3
-    inferences/s at 1000, 300 and 100 on 2 threads: docs/RESULTS.md).
+    640 x 480 frame several times over; the box head's cost falls in proportion to N.
     """
     target = model.roi_heads if hasattr(model, "roi_heads") else model
     target.score_thresh = score_threshold
