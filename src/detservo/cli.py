@@ -17,10 +17,16 @@ from detservo.errors import DetservoError
 
 app = typer.Typer(
     name="detservo",
-    help="From labelled images to a robot that grasps.",
+    help="From labelled images to a robot that grasps.\n\n"
+    "The stages, in order: data, train, eval, export and predict; sim and bench run the servo "
+    "on a simulated robot, and perf times every stage. Each command's --help shows its "
+    "options and an example.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    # help texts are markdown: blank lines separate paragraphs, the lines of one paragraph
+    # are joined and rewrapped to the terminal, indented lines are shown as typed
+    rich_markup_mode="markdown",
 )
 data_app = typer.Typer(
     help="Datasets: import, export, validate, split, merge, stats, preview, synth, augment.",
@@ -101,7 +107,7 @@ def data_import(
 ):
     """Import a darknet, YOLO or COCO dataset into a canonical dataset, checking every record.
 
-    Example: detservo data import build/darknet/x64/data/obj.data --format darknet --out datasets/mine
+    Example: `detservo data import build/darknet/x64/data/obj.data --format darknet --out datasets/mine`
     """
     from detservo.datasets.importer import import_dataset
     from detservo.datasets.report import DatasetInvalid
@@ -134,7 +140,7 @@ def data_export(
 ):
     """Export a canonical dataset as darknet, YOLO or COCO.
 
-    Example: detservo data export datasets/mine --format yolo --out /tmp/mine-yolo
+    Example: `detservo data export datasets/mine --format yolo --out /tmp/mine-yolo`
     """
     from detservo.datasets.exporter import export_dataset
 
@@ -149,9 +155,11 @@ def data_validate(
         Path | None, typer.Option("--json", help="Write the report as JSON.")
     ] = None,
 ):
-    """Check a canonical dataset: images, sizes, boxes, ids, paths, duplicates, categories.
+    """Check a canonical dataset: images, sizes, boxes, ids, paths, duplicates and categories.
 
-    Exits 1 when there are errors. Example: detservo data validate datasets/mine --json report.json
+    Exits with status 1 when it finds errors.
+
+    Example: `detservo data validate datasets/mine --json report.json`
     """
     from rich.table import Table
 
@@ -186,9 +194,10 @@ def data_split(
     test: Annotated[float, typer.Option(help="Fraction of images for test.")] = 0.1,
     seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
 ):
-    """Pool all images and split them into train/val/test, stratified so every split has every class.
+    """Pool all images and split them into train, val and test, stratified so that every split
+    has every class.
 
-    Example: detservo data split datasets/mine --val 0.1 --test 0.1 --seed 0
+    Example: `detservo data split datasets/mine --val 0.1 --test 0.1 --seed 0`
     """
     from detservo.datasets.split import split_dataset
 
@@ -207,12 +216,12 @@ def data_merge(
     ] = None,
     overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
 ):
-    """Pool datasets split by split (train with train, val with val...) into a new one.
+    """Pool datasets split by split (train with train, val with val) into a new one.
 
     The classes must agree in names, order and sizes. Images are copied under a folder per
     source, ids renumbered, and dataset.yaml records every source's provenance.
 
-    Example: detservo data merge datasets/rcll-synth datasets/rcll-synth-level --out datasets/rcll-synth-pool
+    Example: `detservo data merge datasets/rcll-synth datasets/rcll-synth-level --out datasets/rcll-synth-pool`
     """
     from detservo.datasets.merge import merge_datasets
 
@@ -228,9 +237,10 @@ def data_stats(
     ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the stats as JSON.")] = False,
 ):
-    """Per class and split: images, instances, box size (sqrt(w h), px) and aspect (w/h).
+    """Count images and instances per class and split, with box sizes (sqrt(w h), px) and
+    aspects (w/h).
 
-    Example: detservo data stats datasets/mine --plot stats.png
+    Example: `detservo data stats datasets/mine --plot stats.png`
     """
     import json
 
@@ -289,9 +299,10 @@ def data_preview(
         Path | None, typer.Option(help="Augmentation recipe: show before / after.")
     ] = None,
 ):
-    """A grid of images with boxes and class names drawn (before/after with --augment).
+    """Draw a grid of images with their boxes and class names (before and after, with
+    --augment).
 
-    Example: detservo data preview datasets/mine --split train --n 16 --out preview.png
+    Example: `detservo data preview datasets/mine --split train --n 16 --out preview.png`
     """
     from detservo.datasets.canonical import load
     from detservo.datasets.preview import preview_images, write_preview
@@ -323,7 +334,7 @@ def data_augment(
     Copy c gets the recipe's c-th rotation (cycling), so --copies 4 with the paper recipe
     gives every image at 0, 90, 180 and 270 degrees.
 
-    Example: detservo data augment datasets/mine --recipe training/augment-paper.yaml --copies 4 --out datasets/mine-aug
+    Example: `detservo data augment datasets/mine --recipe training/augment-paper.yaml --copies 4 --out datasets/mine-aug`
     """
     from detservo.augment.offline import augment_dataset
 
@@ -350,7 +361,7 @@ def data_synth(
 ):
     """Render a synthetic RCLL dataset (workpiece, conveyor, slide) with ground truth.
 
-    Example: detservo data synth --out datasets/rcll-synth --n 4000 --seed 0
+    Example: `detservo data synth --out datasets/rcll-synth --n 4000 --seed 0`
     """
     from detservo.datasets.synth import synthesize
 
@@ -393,7 +404,7 @@ def train_cmd(
         int | None, typer.Option(help="DataLoader workers (overrides the recipe).")
     ] = None,
     out: Annotated[
-        Path | None, typer.Option(help="Run folder (default: runs/<recipe name>).")
+        Path | None, typer.Option(help="Run folder (default: runs/RECIPE, the recipe's name).")
     ] = None,
     resume: Annotated[
         bool, typer.Option(help="Continue the run in OUT from weights/last.pt.")
@@ -405,10 +416,16 @@ def train_cmd(
         int | None, typer.Option(help="Cap the steps per epoch (smoke tests).")
     ] = None,
 ):
-    """Fine-tune a torchvision detector; writes runs/NAME/ (config, metrics.csv, curves, weights).
+    """Fine-tune a torchvision detector and write its run folder.
 
-    Example: detservo train --data datasets/rcll-synth --recipe training/fast.yaml --weights none
-    Many GPUs: torchrun --nproc-per-node 4 -m detservo.cli train --data ... (same options).
+    The run folder (--out, default runs/RECIPE) holds config.yaml (the resolved recipe),
+    metrics.csv and train_log.jsonl, curves.png and samples.png, and weights/last.pt and
+    weights/best.pt.
+
+    Example: `detservo train --data datasets/rcll-synth --recipe training/fast.yaml --weights none`
+
+    On several GPUs, torchrun runs the same command with the same options:
+    `torchrun --nproc-per-node 4 -m detservo.cli train --data ...`
     """
     from detservo.training.loop import train as run_training
     from detservo.training.recipe import load_recipe
@@ -473,11 +490,14 @@ def eval_cmd(
         bool, typer.Option("--write-card", help="Store the figures in each ONNX model's card.")
     ] = False,
 ):
-    """Table 1 for each model side by side: F1, AP per class, mAP at IoU 0.5 / 0.75 (darknet
-    style first, then COCO), inferences/s; or score a predictions file from any detector.
+    """Score models on a split, or score a predictions file from any detector.
 
-    Example: detservo eval --model runs/fast/weights/best.pt --model export/accurate.onnx --data datasets/rcll-synth --split test --out runs/eval
-    Example: detservo eval --predictions dets.json --data datasets/mine --conventions all
+    For each model, Table 1 side by side: F1, AP per class and mAP at IoU 0.5 and 0.75
+    (darknet style first, then COCO), and inferences/s.
+
+    Example: `detservo eval --model runs/fast/weights/best.pt --model export/accurate.onnx --data datasets/rcll-synth --split test --out runs/eval`
+
+    Example: `detservo eval --predictions dets.json --data datasets/mine --conventions all`
     """
     import json
 
@@ -569,10 +589,12 @@ def export_cmd(
     ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the card as JSON.")] = False,
 ):
-    """Export a checkpoint to ONNX (opset 17, fixed input) with its card; fails unless the ONNX
-    model's detections match torch's (same labels, boxes within 1 px, scores within 1e-3).
+    """Export a checkpoint to ONNX (opset 17, fixed input) with its card.
 
-    Example: detservo export runs/fast/weights/best.pt --out export/fast.onnx --samples datasets/rcll-synth/images
+    The export fails unless the ONNX model's detections match torch's: the same labels,
+    boxes within 1 px and scores within 1e-3.
+
+    Example: `detservo export runs/fast/weights/best.pt --out export/fast.onnx --samples datasets/rcll-synth/images`
     """
     import json
 
@@ -622,10 +644,12 @@ def predict_cmd(
     ] = None,
     threads: Annotated[int | None, typer.Option(help="CPU threads (default: all cores).")] = None,
 ):
-    """Run an exported model on images, folders or videos; write the images with boxes drawn
-    and detections.json (boxes xyxy in each image's pixels).
+    """Run an exported model on images, folders or videos.
 
-    Example: detservo predict --model export/fast.onnx shots/ clip.mp4 --out runs/predict
+    Writes each image with its boxes drawn, and detections.json (boxes xyxy in each image's
+    pixels).
+
+    Example: `detservo predict --model export/fast.onnx shots/ clip.mp4 --out runs/predict`
     """
     from detservo.export.predict import predict_sources
 
@@ -646,7 +670,7 @@ def perf(
 ):
     """Run the project's benchmarks and print one table (medians, thread counts named).
 
-    Example: detservo perf --group datasets --out perf.json
+    Example: `detservo perf --group datasets --out perf.json`
     """
     from rich.table import Table
 
@@ -698,10 +722,11 @@ def sim_cmd(
     score: ScoreOption = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ):
-    """One simulated grasping attempt: prints outcome, time and transitions; with --out writes
-    sim.json and PNG plots, with --video the camera video.
+    """Run one simulated grasping attempt and print its outcome, time and transitions.
 
-    Example: detservo sim --model oracle --task pick:C-BS:output --start 3 --out runs/sim --video
+    With --out it writes sim.json and PNG plots, with --video also the camera video.
+
+    Example: `detservo sim --model oracle --task pick:C-BS:output --start 3 --out runs/sim --video`
     """
     import json
 
@@ -764,10 +789,12 @@ def bench_cmd(
     score: ScoreOption = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the results as JSON.")] = False,
 ):
-    """The paper's protocol on the simulator for visual servoing and the open-loop baseline:
-    results table (successes, mean/median time per task kind), attempts.csv, Figure 5 PNG.
+    """Run the paper's protocol on the simulator, for visual servoing and the open-loop baseline.
 
-    Example: detservo bench --model oracle --miss 0.3 --noise 3 --slip 0.1 --out runs/bench
+    Prints the results table (successes, mean and median time per task kind); with --out it
+    writes attempts.csv, results.json, results.md and the Figure 5 PNG.
+
+    Example: `detservo bench --model oracle --miss 0.3 --noise 3 --slip 0.1 --out runs/bench`
     """
     import json
 
