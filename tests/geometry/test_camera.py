@@ -16,7 +16,8 @@ from detservo.geometry.transforms import (
     transform_points,
 )
 
-LATER_DIST = (-0.503, 0.578, -0.00702, 0.00309, -0.714)  # reference doc, section 4
+# the team's later (2024+) camera: strong radial distortion, k1 k2 p1 p2 k3
+LATER_DIST = (-0.503, 0.578, -0.00702, 0.00309, -0.714)
 
 
 def _cv2_project(cam: Camera, P_world):

@@ -102,9 +102,9 @@ def test_workpiece_triangulation_through_a_distorted_lens(dist):
             (triangulate(box, K, 0.04, 0.025, **kw), raw),
         ):
             errors.append(np.linalg.norm(p - bottom) * 1000.0)
-    # measured (mm, median / 95th percentile), webcam lens: 0.008 / 0.029, box only
-    # 0.20 / 2.0, raw 3.8 / 16.9; the strong barrel lens: 0.010 / 0.063, 0.61 / 5.0,
-    # 12.1 / 50.5 (docs/SERVO.md section 1)
+    # what this test measures (mm, median / 95th percentile), webcam lens: 0.008 / 0.029,
+    # box only 0.20 / 2.0, raw 3.8 / 16.9; the strong barrel lens: 0.010 / 0.063,
+    # 0.61 / 5.0, 12.1 / 50.5; the bounds below leave a margin
     assert np.median(with_dist) < 0.03 and np.percentile(with_dist, 95) < 0.15
     assert np.median(box_only) > 5 * np.median(with_dist)
     assert np.percentile(raw, 95) > 10.0

@@ -1,4 +1,4 @@
-"""Layouts against the reference doc, the view sampler's ranges, the image effects' maths."""
+"""Layouts against the paper's machine poses, the view sampler's ranges, the image effects' maths."""
 
 import numpy as np
 import pytest

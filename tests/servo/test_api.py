@@ -375,8 +375,8 @@ def test_servo_runs_where_importing_torch_raises():
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_pick_with_drive_ramps_slip_and_odometry_drift(seed):
-    """The issue's stress case on this loop: 30 % missed detections, 3 px box noise,
-    10 % base slip, 1 % odometry scale error; the grasp is judged in the true frame."""
+    """The bench's stress case on this loop: 30 % missed detections, 3 px box noise, 10 %
+    base slip, 1 % odometry scale error; the grasp is judged in the true frame."""
     from detservo.sim.drive import DriveNoise
 
     from .servo_loop import run_drive_loop

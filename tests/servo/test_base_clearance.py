@@ -91,8 +91,8 @@ def test_in_the_closed_loop_the_base_keeps_the_floor_off_the_machine():
 def test_a_target_the_floor_leaves_out_of_reach_fails_at_the_fine_tune_timeout():
     # the floor holds the base back from the too-deep workpiece and the x axis cannot make
     # up the rest: Move cannot help, so the servo waits in FineTune, the gripper at the end
-    # of its x travel, and fails at the timeout, where it used to hand back to Move and
-    # return every cycle until the loop's time ran out
+    # of its x travel, and fails at the timeout instead of handing back to Move and
+    # returning every cycle until the loop's time runs out
     sv, states = too_deep_loop(0.01)
     x_max = sv.robot.gripper.travel_max()[0]
     assert states[-1][1][0] == pytest.approx(x_max, abs=1e-4)

@@ -91,7 +91,7 @@ def test_standing_median_replaces_the_moving_average_while_the_base_stands():
         upd = tr.update([(box_for(p), 0, 0.9)], T, standing=True)
         measured.append(upd.measurement)
         since = np.array(measured[3:])
-        if k + 1 < n:  # too few yet: the moving average over the newest n, as before
+        if k + 1 < n:  # too few yet: the moving average over the newest n, as while moving
             last = np.array((measured[::-1] + [base] * n)[:n])  # seeded with the expected
             assert np.allclose(upd.estimate, (w[:, None] * last).sum(0) / w.sum())
         else:  # the geometric median of every measurement since the base stopped

@@ -1,4 +1,4 @@
-"""Precise BatchNorm and the end-to-end check it fixed: eval mode must see what training learnt."""
+"""Precise BatchNorm, and end to end: eval mode must see what training learnt."""
 
 import shutil
 
