@@ -1,5 +1,6 @@
-"""The bench: the reliability requirement of issue 7 on the paper's 100 attempts, the
-protocol files, determinism across worker counts, and the CLI's outputs.
+"""The bench: the reliability requirement on the paper's 100 attempts (at least 95
+successes, no collision), the protocol files, determinism across worker counts, and the
+CLI's outputs.
 
 The reliability test runs the full paper-100 protocol for both methods through the
 simulator (analytic oracle, no rendering) with 30 % missed detections, 3 px box noise and
