@@ -4,7 +4,7 @@ The question behind the servo's dither (``tracking.dither_px``, docs/SERVO.md se
 a one-stage detector's box depends on where the object falls on its anchor grid, so the
 same frame shifted by a fraction of a stride gives a box with another error. For every
 frame of a labelled dataset (the servo's own frames, as
-``training/experiments/servo_frames_dataset.py`` writes them) this runs the exported
+``detservo data servo-frames`` writes them) this runs the exported
 model on the frame as it is, mirrored left-right, and shifted by ``(+-s, 0)`` and
 ``(0, +-s)`` pixels (edges repeated, :func:`detservo.servo.dither.shift_frame`), maps the
 boxes back, and fuses each plain box with the same class's best-overlapping box

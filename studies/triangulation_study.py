@@ -44,7 +44,7 @@ class StudyObject:
     depth: float = 0.0  # a face given depth is a 3D box behind it (the scene's labels)
 
 
-#: Sizes: the workpiece's as in datasets/rcll.yaml; the faces' heights are detservo's choice
+#: Sizes: the workpiece's as in the shipped rcll.yaml; the faces' heights are detservo's choice
 #: (the box height of the belt end and of the slide front; only "exact" uses them).
 OBJECTS = (
     StudyObject("workpiece", "cylinder", 0.040, 0.025),

@@ -348,7 +348,7 @@ def data_synth(
     n: Annotated[int, typer.Option("--n", help="Number of images (split train/val/test).")] = 4000,
     seed: Annotated[int, typer.Option(help="Random seed (same seed, same bytes).")] = 0,
     config: Annotated[
-        Path | None, typer.Option(help="Generator config (default: datasets/rcll-synth.yaml).")
+        Path | None, typer.Option(help="Generator config (default: the shipped rcll-synth.yaml).")
     ] = None,
     workers: Annotated[int, typer.Option(help="Worker processes.")] = 2,
     overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
@@ -370,6 +370,42 @@ def data_synth(
     )
     splits = ", ".join(f"{k}: {v}" for k, v in summary["splits"].items())
     typer.echo(f"wrote {out}: {summary['images']} images, {summary['boxes']} boxes ({splits})")
+
+
+@data_app.command("servo-frames")
+def data_servo_frames(
+    out: Annotated[Path, typer.Option("--out", "-o", help="New dataset folder to write.")],
+    n: Annotated[int, typer.Option("--n", help="Number of frames to write.")] = 4000,
+    every: Annotated[int, typer.Option(help="Keep every k-th rendered frame.")] = 8,
+    seed: Annotated[int, typer.Option(help="First attempt draw (the bench draws 0 and 1).")] = 1000,
+    protocol: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="Bench protocol to run attempts of, a shipped name or a YAML path "
+            "(repeatable; default: paper-100 and grasping-challenge)."
+        ),
+    ] = None,
+    overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
+):
+    """Record what the gripper camera sees in simulated attempts, as a labelled dataset.
+
+    The oracle detector drives bench attempts on rendered frames; every k-th frame is
+    written as PNG with its true labels. Whole attempts go to one split (80 / 10 / 10),
+    so that neighbouring frames never straddle train and val.
+
+    Example: `detservo data servo-frames --out datasets/rcll-servo-frames --n 4000 --every 8`
+    """
+    from detservo.sim.frames import record_servo_frames
+
+    protocols = protocol or ["paper-100", "grasping-challenge"]
+    command = "detservo data servo-frames " + " ".join(sys.argv[3:])
+    counts = record_servo_frames(
+        out, n, every=every, seed=seed, protocols=protocols, overwrite=overwrite, command=command
+    )
+    typer.echo(
+        f"wrote {out}: {counts['frames']} frames of {counts['attempts']} attempts "
+        f"({counts['duplicates']} duplicate frames skipped)"
+    )
 
 
 @app.command("train")

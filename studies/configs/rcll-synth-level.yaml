@@ -2,13 +2,13 @@
 # the reference robot's camera (src/detservo/resources/robots/robotino.yaml), which is
 # mounted level on the gripper's x/y carriages at 0.9305 m (gripper origin 0.893 m + camera
 # 0.0375 m above it) and looks at a machine face from its approach: level, at that height
-# +-6 mm, nearer the face normal than datasets/rcll-synth.yaml's views. Everything else as
+# +-6 mm, nearer the face normal than the shipped rcll-synth.yaml's views. Everything else as
 # in rcll-synth.yaml. Its test split measures a model on the robot's views; steps 6 and 7
 # of the shipped model's lineage trained on it (seeds 1 and 2; export/ssdlite-rcll.json).
 #   detservo data synth --config studies/configs/rcll-synth-level.yaml --out datasets/rcll-synth-level --n 3000 --seed 1
 # Lengths in metres, angles in radians. Relative paths are relative to this file.
 name: rcll-synth-level
-spec: ../../datasets/rcll.yaml        # the dataset spec (class names and sizes)
+spec: ../../src/detservo/resources/datasets/rcll.yaml        # the dataset spec (class names and sizes)
 layouts:                              # shipped names (src/detservo/resources/worlds/) or YAML paths
   - paper-evaluation
   - grasping-challenge

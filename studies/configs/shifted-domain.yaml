@@ -1,8 +1,8 @@
 # A shifted domain for the pretrain / fine-tune experiment (studies/pretrain_finetune.py):
 # another camera (wider lens, other principal point), darker and warmer lighting, stronger colour
-# variation and sensor noise. Same classes and physical sizes as datasets/rcll.yaml.
+# variation and sensor noise. Same classes and physical sizes as the shipped rcll.yaml.
 name: rcll-shifted
-spec: ../../datasets/rcll.yaml
+spec: ../../src/detservo/resources/datasets/rcll.yaml
 layouts: [paper-evaluation, grasping-challenge]
 splits: {train: 0.8, val: 0.1, test: 0.1}
 min_visibility: 0.25

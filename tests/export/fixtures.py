@@ -1,15 +1,15 @@
 """A random-initialised SSDlite checkpoint (quality is irrelevant to parity and contracts),
-a small canonical dataset of 160 x 120 toy images, and the checkpoint exported once."""
+a small canonical dataset of 160 x 120 toy images, and the checkpoint exported once.
+
+The model fixtures need the training stack: on a robot-only install (no torch) the tests
+that ask for them are skipped, and the rest of the suite still collects."""
 
 import shutil
 
 import pytest
-import torch
 
 from detservo.datasets.importer import import_dataset
 from detservo.datasets.toy import TOY_CLASSES, write_toy_darknet
-from detservo.training.checkpoint import annotations_hash, save_checkpoint
-from detservo.training.registry import build_model
 
 SSD = "ssdlite320_mobilenet_v3_large"
 SIZES = {"disc": (0.04, 0.025), "block": (0.03, 0.02), "wedge": (0.0585, 0.02)}
@@ -27,6 +27,7 @@ def save_toy_checkpoint(path, model, model_name, input_size, toy_ds):
     """Save ``model`` as a training checkpoint of the toy dataset (its classes given the
     object sizes in SIZES), as ``detservo train`` writes one; returns ``path``."""
     from detservo.datasets.canonical import load
+    from detservo.training.checkpoint import annotations_hash, save_checkpoint
 
     ds = load(toy_ds)
     spec = ds.spec.to_dict()
@@ -52,6 +53,9 @@ def save_toy_checkpoint(path, model, model_name, input_size, toy_ds):
 
 @pytest.fixture(scope="session")
 def ssd_checkpoint(tmp_path_factory, toy_ds):
+    torch = pytest.importorskip("torch")
+    from detservo.training.registry import build_model
+
     torch.manual_seed(0)
     model = build_model(SSD, len(TOY_CLASSES), 320)
     with torch.no_grad():  # untrained, torchvision's init gives near-constant scores (ties)

@@ -10,6 +10,7 @@ cores (more on a loaded machine)."""
 from __future__ import annotations
 
 import csv
+import importlib.util
 import json
 
 import pytest
@@ -18,6 +19,9 @@ from typer.testing import CliRunner
 from detservo.cli import app, main
 from detservo.errors import DetservoError
 from detservo.sim import bench as bm
+
+# PNG plots need matplotlib (the ``train`` extra); a robot-only install writes the rest
+HAVE_MATPLOTLIB = importlib.util.find_spec("matplotlib") is not None
 
 
 def test_paper_protocol_reliability_and_no_collisions():
@@ -116,7 +120,8 @@ def test_bench_cli_writes_table_csv_json_and_figure(tmp_path):
     assert data["protocol"] == "paper-100"
     assert set(data["methods"]["vs"]) >= {"attempts", "successes", "mean_time_s", "median_time_s"}
     assert data["detector"] == {"model": "oracle"}
-    assert (out / "figure5.png").stat().st_size > 1000
+    figure = out / "figure5.png"
+    assert figure.stat().st_size > 1000 if HAVE_MATPLOTLIB else not figure.exists()
 
 
 def test_bench_cli_rejects_bad_method(capsys):
@@ -148,7 +153,8 @@ def test_sim_cli_json_and_log(tmp_path, capsys):
     log = json.loads((out / "sim.json").read_text())
     assert log["transitions"] == d["transitions"] and log["trace"]
     for name in ("trajectory.png", "errors.png", "states.png"):
-        assert (out / name).stat().st_size > 1000
+        plot = out / name
+        assert plot.stat().st_size > 1000 if HAVE_MATPLOTLIB else not plot.exists()
     capsys.readouterr()
     assert main(["sim", "--model", "oracle", "--task", "pick:C-XX:input"]) == 1
     assert "C-XX" in capsys.readouterr().err

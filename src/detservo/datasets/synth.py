@@ -29,6 +29,7 @@ from detservo.datasets.canonical import DatasetWriter
 from detservo.datasets.spec import DatasetSpec
 from detservo.errors import ConfigError, DetservoError
 from detservo.geometry.camera import PAPER_INTRINSICS, Camera
+from detservo.resources import shipped
 from detservo.scene.effects import EffectsConfig, apply_effects
 from detservo.scene.labels import compute_labels
 from detservo.scene.layout import Layout, load_layout
@@ -36,7 +37,7 @@ from detservo.scene.render import render
 from detservo.scene.sampling import SceneConfig, ViewConfig, sample_scene
 from detservo.scene.world import LABEL_CLASSES
 
-DEFAULT_CONFIG = Path(__file__).resolve().parents[3] / "datasets" / "rcll-synth.yaml"
+DEFAULT_CONFIG = shipped("datasets") / "rcll-synth.yaml"
 
 
 @dataclass(frozen=True)
@@ -55,7 +56,7 @@ class CameraConfig:
 
 @dataclass(frozen=True)
 class SynthConfig:
-    """The generator config (``datasets/rcll-synth.yaml``; strict keys)."""
+    """The generator config (the shipped ``rcll-synth.yaml``; strict keys)."""
 
     name: str = "rcll-synth"
     spec: Path = Path("rcll.yaml")

@@ -1,7 +1,7 @@
 """Scene benchmarks: renderer frames/s on one core, labels and effects, synth images/s.
 
 The "typical gripper-camera view" is a set of scenes drawn by the synth sampler
-(``datasets/rcll-synth.yaml`` defaults: the target machine, the layout's other
+(the shipped ``rcll-synth.yaml`` defaults: the target machine, the layout's other
 machines, workpieces, distractors) at 640 x 480; the world is built once per
 scene and rendered repeatedly, as the servo simulator does.
 """

@@ -1,0 +1,19 @@
+"""Files that ship inside the package, so that any install finds them from any directory.
+
+``robots/``: robot configs (``robotino.yaml``, the reference robot; ``icp-baseline.yaml``,
+the open-loop baseline's parameters); ``worlds/``: machine layouts of the RCLL field;
+``benchmarks/``: the protocols of ``detservo bench``; ``datasets/``: the RCLL dataset spec
+(``rcll.yaml``: class names and physical sizes) and the default config of
+``detservo data synth`` (``rcll-synth.yaml``). A user's own file is passed by path
+wherever a shipped name is accepted.
+"""
+
+from __future__ import annotations
+
+from importlib.resources import files
+from pathlib import Path
+
+
+def shipped(kind: str) -> Path:
+    """The folder of the shipped ``kind`` files (``robots``, ``worlds``, ``benchmarks``, ``datasets``)."""
+    return Path(str(files(__name__) / kind))
