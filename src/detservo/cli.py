@@ -29,7 +29,7 @@ app = typer.Typer(
     rich_markup_mode="markdown",
 )
 data_app = typer.Typer(
-    help="Datasets: import, export, validate, split, merge, stats, preview, synth, augment.",
+    help="Datasets: import, export, validate, split, merge, stats, preview, synth, servo-frames, augment.",
     no_args_is_help=True,
 )
 app.add_typer(data_app, name="data")

@@ -75,6 +75,7 @@ def test_preview_draws_boxes(canonical, cli, tmp_path):
     assert r.code == 1 and "no split 'nope'" in r.err
 
 
+@pytest.mark.slow
 def test_perf_dataset_rows(cli, tmp_path):
     r = cli("perf", "--group", "datasets", "--quick", "--out", tmp_path / "perf.json")
     assert r.code == 0, r.err

@@ -171,7 +171,7 @@ def test_one_split_holds_every_image_with_the_same_pixels(synth_pair, tmp_path):
         synthesize(tmp_path / "bad", 2, seed=7, workers=1, progress=False, split="../x")
 
 
-STUDY_CONFIGS = DEFAULT_CONFIG.parents[1] / "studies" / "configs"
+STUDY_CONFIGS = Path(__file__).resolve().parents[2] / "studies" / "configs"
 
 
 @pytest.mark.parametrize(
@@ -180,7 +180,7 @@ STUDY_CONFIGS = DEFAULT_CONFIG.parents[1] / "studies" / "configs"
     ids=lambda p: p.name,
 )
 def test_shipped_synth_configs_load(path):
-    """Every generator config under datasets/ and studies/configs/ parses with strict keys
+    """The shipped generator config and those of studies/configs/ parse with strict keys
     and finds its spec (the commands in their headers run them)."""
     cfg, base = load_synth_config(path)
     assert (base / cfg.spec).is_file()

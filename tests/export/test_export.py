@@ -221,6 +221,7 @@ def _rcnn_against_torch(checkpoint, onnx_path, score, seed, what):
     return torch_model, b, n, box_diff
 
 
+@pytest.mark.slow
 def test_accurate_tier_exports_with_parity_and_runs_on_any_frame_size(toy_ds, tmp_path):
     """The accurate tier (Faster R-CNN, torchvision's whole graph in ONNX): export checks
     parity on seeded noise frames at the graph's 640 x 480, and the runtime's stretch and
@@ -251,6 +252,7 @@ def test_accurate_tier_exports_with_parity_and_runs_on_any_frame_size(toy_ds, tm
     )
 
 
+@pytest.mark.slow
 def test_rcnn_export_runs_on_a_frame_where_the_rpn_scores_everything_low(toy_ds, tmp_path):
     """Objectness under torchvision's 0.05 floor for the MobileNetV3 R-CNNs everywhere: with
     that floor the RPN passes no proposal and nothing is detected here (on the accurate

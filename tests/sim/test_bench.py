@@ -24,6 +24,7 @@ from detservo.sim import bench as bm
 HAVE_MATPLOTLIB = importlib.util.find_spec("matplotlib") is not None
 
 
+@pytest.mark.slow
 def test_paper_protocol_reliability_and_no_collisions():
     proto = bm.load_protocol("paper-100")
     cfg = bm.bench_config(miss=0.3, noise_px=3.0, slip=0.1)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from detservo.datasets.canonical import load
 
 
@@ -14,6 +16,7 @@ def _records(root):
     return out
 
 
+@pytest.mark.slow
 def test_servo_frames_dataset_keeps_attempts_whole_and_repeats_itself(tmp_path, cli):
     args = ("--n", 12, "--every", 40, "--protocol", "paper-100")
     r = cli("data", "servo-frames", "--out", tmp_path / "a", *args)

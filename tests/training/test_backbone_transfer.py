@@ -80,6 +80,7 @@ def test_the_halved_tail_and_the_detection_layers_stay_fresh():
         assert torch.equal(rcnn.state_dict()[key], before[key]), key
 
 
+@pytest.mark.slow
 def test_an_rcnn_trains_from_an_ssdlite_export(exported, toy_ds, tiny, tmp_path):
     """init_weights unfolds the export and hands its backbone over: the R-CNN's copied
     blocks compute what the unfolded SSDlite computes on the export's own input."""

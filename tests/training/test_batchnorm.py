@@ -2,6 +2,7 @@
 
 import shutil
 
+import pytest
 import torch
 
 from detservo.config import from_dict
@@ -42,6 +43,7 @@ def test_recalibration_is_the_plain_average_of_batch_statistics():
     assert torch.equal(model.frozen_bn.running_mean, frozen_before)  # frozen layers untouched
 
 
+@pytest.mark.slow
 def test_a_tiny_overfit_is_found_again_in_eval_mode(tmp_path):
     """Train on 5 images and validate on the same 5: eval-mode mAP must follow the low loss.
     (Without precise BN, bn_batches: 0, this stays near 0 while the loss falls.)"""

@@ -149,6 +149,7 @@ def test_checkpoint_round_trip(tmp_path):
     assert loaded["epoch"] == 3 and torch.equal(loaded["model"]["w"], torch.ones(2))
 
 
+@pytest.mark.slow
 def test_train_writes_run_folder_and_resume_is_exact(tiny, tmp_path):
     straight = train(tiny, recipe(epochs=2), tmp_path / "straight", max_steps_per_epoch=2)
     run = tmp_path / "resumed"
