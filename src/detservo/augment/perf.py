@@ -17,9 +17,12 @@ import cv2
 import numpy as np
 
 from detservo.augment.pipeline import augment_sample, build_pipeline
+from detservo.errors import DetservoError
 from detservo.perf import PerfRow, median_time
 
-RECIPES = Path(__file__).resolve().parents[3] / "training"
+RECIPES = Path("training")
+"""The recipes timed: a checkout's ``training/augment-*.yaml`` (``detservo perf`` runs from
+the repository root)."""
 # A typical SSDlite-320 CPU fine-tuning rate, images/s: the yardstick the augmentation
 # rate is compared with (the training group of ``detservo perf`` measures the real one).
 TRAINING_IMAGES_PER_S = (8.0, 11.0)
@@ -47,6 +50,12 @@ def run(quick: bool = False) -> list[PerfRow]:
     try:
         for name in ("paper", "synth"):
             path = RECIPES / f"augment-{name}.yaml"
+            if not path.is_file():
+                raise DetservoError(
+                    "the augment group times the recipes of a checkout: run detservo perf "
+                    "from the repository root",
+                    where=path,
+                )
             pipeline = build_pipeline(path, seed=0, mean_rgb=(124.0, 116.0, 104.0))
 
             def once(pipeline=pipeline):
