@@ -83,6 +83,62 @@ def _write_json(path: Path | None, data) -> None:
         tmp.write_text(json.dumps(data, indent=2), encoding="utf-8")
 
 
+def _check_range(option: str, value: float | None, lo: float | None, hi: float | None = None):
+    """Refuse ``value`` of ``option`` (None: not given) outside [lo, hi], NaN or infinite,
+    with one line naming the option; called before a command starts its work."""
+    import math
+
+    if value is None:
+        return
+    if math.isfinite(value) and (lo is None or value >= lo) and (hi is None or value <= hi):
+        return
+    want = f">= {lo}" if hi is None else f"<= {hi}" if lo is None else f"in [{lo}, {hi}]"
+    raise DetservoError(f"{option} must be {want}, got {value}")
+
+
+def _check_oracle(miss: float, noise: float, false_positives: float, slip: float) -> None:
+    """The simulated detector's and drive's options of sim and bench."""
+    _check_range("--miss", miss, 0, 1)
+    _check_range("--noise", noise, 0)
+    _check_range("--false-positives", false_positives, 0)
+    _check_range("--slip", slip, 0)
+
+
+def _check_out(path: Path | None, kind: str = "folder") -> None:
+    """Refuse an output that cannot be written, before a command starts its work.
+
+    ``kind``: "folder", written into (it or its nearest existing parent must take new
+    entries); "file" or "new" (a file or a dataset folder written beside it, then renamed
+    into place: its parent, or that parent's nearest existing parent, must take new
+    entries). Whether a folder takes new entries is probed by creating an empty
+    temporary folder in it and removing it at once. None: no output asked for.
+    """
+    import os
+    import tempfile
+
+    if path is None:
+        return
+    path = Path(path)
+    if path.is_symlink() and not path.exists():
+        raise DetservoError("is a broken symbolic link", where=path)
+    if path.exists():
+        if kind == "file" and path.is_dir():
+            raise DetservoError("is a folder, not a file", where=path)
+        if kind != "file" and not path.is_dir():
+            raise DetservoError("exists and is not a folder", where=path)
+    folder = path if kind == "folder" and path.is_dir() else path.parent
+    while not (folder.exists() or folder.is_symlink()) and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        raise DetservoError(f"cannot be written: {folder} is not a folder", where=path)
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".detservo-write-check-", dir=folder))
+    except OSError as exc:
+        raise DetservoError(
+            f"cannot be written: nothing can be created in {folder} ({exc.strerror})", where=path
+        ) from None
+
+
 @data_app.command("import")
 def data_import(
     src: Annotated[
@@ -109,6 +165,8 @@ def data_import(
 
     Example: `detservo data import build/darknet/x64/data/obj.data --format darknet --out datasets/mine`
     """
+    _check_out(out, "new")
+    _check_out(json_report, "file")
     from detservo.datasets.importer import import_dataset
     from detservo.datasets.report import DatasetInvalid
 
@@ -142,6 +200,7 @@ def data_export(
 
     Example: `detservo data export datasets/mine --format yolo --out /tmp/mine-yolo`
     """
+    _check_out(out, "new")
     from detservo.datasets.exporter import export_dataset
 
     export_dataset(dataset, format, out, overwrite=overwrite)
@@ -161,6 +220,7 @@ def data_validate(
 
     Example: `detservo data validate datasets/mine --json report.json`
     """
+    _check_out(json_report, "file")
     from rich.table import Table
 
     from detservo.datasets.validate import validate
@@ -223,6 +283,7 @@ def data_merge(
 
     Example: `detservo data merge datasets/rcll-synth datasets/rcll-synth-level --out datasets/rcll-synth-pool`
     """
+    _check_out(out, "new")
     from detservo.datasets.merge import merge_datasets
 
     counts = merge_datasets(datasets, out, name=name, overwrite=overwrite)
@@ -242,6 +303,7 @@ def data_stats(
 
     Example: `detservo data stats datasets/mine --plot stats.png`
     """
+    _check_out(plot, "file")
     import json
 
     from rich.table import Table
@@ -304,6 +366,8 @@ def data_preview(
 
     Example: `detservo data preview datasets/mine --split train --n 16 --out preview.png`
     """
+    _check_range("--n", n, 1)
+    _check_out(out, "file")
     from detservo.datasets.canonical import load
     from detservo.datasets.preview import preview_images, write_preview
 
@@ -336,6 +400,8 @@ def data_augment(
 
     Example: `detservo data augment datasets/mine --recipe training/augment-paper.yaml --copies 4 --out datasets/mine-aug`
     """
+    _check_range("--copies", copies, 1)
+    _check_out(out, "new")
     from detservo.augment.offline import augment_dataset
 
     counts = augment_dataset(dataset, recipe, out, copies=copies, seed=seed, overwrite=overwrite)
@@ -363,6 +429,9 @@ def data_synth(
 
     Example: `detservo data synth --out datasets/rcll-synth --n 4000 --seed 0`
     """
+    _check_range("--n", n, 1)
+    _check_range("--workers", workers, 1)
+    _check_out(out, "new")
     from detservo.datasets.synth import synthesize
 
     summary = synthesize(
@@ -395,6 +464,9 @@ def data_servo_frames(
 
     Example: `detservo data servo-frames --out datasets/rcll-servo-frames --n 4000 --every 8`
     """
+    _check_range("--n", n, 1)
+    _check_range("--every", every, 1)
+    _check_out(out, "new")
     from detservo.sim.frames import record_servo_frames
 
     protocols = protocol or ["paper-100", "grasping-challenge"]
@@ -535,6 +607,8 @@ def eval_cmd(
 
     Example: `detservo eval --predictions dets.json --data datasets/mine --conventions all`
     """
+    _check_range("--threads", threads, 1)
+    _check_out(out)
     import json
 
     from rich.table import Table
@@ -618,7 +692,6 @@ def export_cmd(
     proposals: Annotated[
         int | None,
         typer.Option(
-            min=1,
             help="R-CNN only: RPN proposals per image the graph keeps (default: the recipe's "
             "'proposals', else torchvision's 1000); fewer run faster.",
         ),
@@ -632,6 +705,8 @@ def export_cmd(
 
     Example: `detservo export runs/fast/weights/best.pt --out export/fast.onnx --samples datasets/rcll-synth/images`
     """
+    _check_range("--proposals", proposals, 1)
+    _check_out(out, "file")
     import json
 
     from detservo.export.onnx_export import export_checkpoint
@@ -682,17 +757,31 @@ def predict_cmd(
 ):
     """Run an exported model on images, folders or videos.
 
-    Writes each image with its boxes drawn, and detections.json (boxes xyxy in each image's
-    pixels).
+    Writes each frame with its boxes drawn, under OUT as the sources lie relative to their
+    common folder (a/img.jpg and b/img.jpg stay apart; shot.png is drawn as shot.png.jpg;
+    a video's frames go to CLIP.mp4/frame_000000.jpg ...), and detections.json (per frame
+    its source, drawn image and boxes xyxy in its pixels). Sources that do not exist or
+    are of an unknown type are refused before any work; an image or video that cannot be
+    decoded is skipped, named on stderr and recorded in detections.json with its error.
 
     Example: `detservo predict --model export/fast.onnx shots/ clip.mp4 --out runs/predict`
     """
+    _check_range("--score", score, 0, 1)
+    _check_range("--threads", threads, 1)
+    _check_out(out)
     from detservo.export.predict import predict_sources
 
     summary = predict_sources(model, sources, out, score_threshold=score, threads=threads)
+    for source, problem in summary["skipped"]:
+        typer.echo(f"skipped: {source}: {problem}", err=True)
+    skipped = len(summary["skipped"])
+    if summary["frames"] == 0:
+        raise DetservoError(
+            f"no frame could be read ({skipped} sources skipped; see detections.json)", where=out
+        )
     typer.echo(
         f"wrote {summary['frames']} frames, {summary['detections']} detections to {out} "
-        "(detections.json)"
+        "(detections.json)" + (f"; {skipped} sources skipped" if skipped else "")
     )
 
 
@@ -708,6 +797,7 @@ def perf(
 
     Example: `detservo perf --group datasets --out perf.json`
     """
+    _check_out(out, "file")
     from rich.table import Table
 
     from detservo import perf as perf_mod
@@ -764,6 +854,9 @@ def sim_cmd(
 
     Example: `detservo sim --model oracle --task pick:C-BS:output --start 3 --out runs/sim --video`
     """
+    _check_oracle(miss, noise, false_positives, slip)
+    _check_range("--score", score, 0, 1)
+    _check_out(out)
     import json
 
     from detservo.sim.attempt import run_sim
@@ -832,6 +925,11 @@ def bench_cmd(
 
     Example: `detservo bench --model oracle --miss 0.3 --noise 3 --slip 0.1 --out runs/bench`
     """
+    _check_range("--attempts", attempts, 1)
+    _check_range("--workers", workers, 1)
+    _check_oracle(miss, noise, false_positives, slip)
+    _check_range("--score", score, 0, 1)
+    _check_out(out)
     import json
 
     from detservo.progress import make_progress
@@ -870,7 +968,7 @@ def bench_cmd(
 def main(argv: list[str] | None = None) -> int:
     """Console entry point: run the app, turning DetservoError into one line + exit 1."""
     try:
-        code = app(args=argv, standalone_mode=False)
+        code = app(args=argv, prog_name="detservo", standalone_mode=False)
     except DetservoError as exc:
         if _state["debug"]:
             raise
@@ -885,10 +983,18 @@ def main(argv: list[str] | None = None) -> int:
         typer.echo("interrupted", err=True)
         return 130
     except typer.TyperException as exc:  # usage errors (bad option, missing argument)
-        if hasattr(exc, "show"):
-            exc.show()
-            return getattr(exc, "exit_code", 2)
-        raise
+        if not hasattr(exc, "show"):
+            raise
+        ctx = getattr(exc, "ctx", None)
+        if ctx is None or type(exc).__name__ == "NoArgsIsHelpError":
+            exc.show()  # the help text of a command given without arguments
+        else:  # one line, as for every other error; the exit code stays the usage one (2)
+            typer.echo(
+                f"error: {ctx.command_path}: {exc.format_message().rstrip('.')} "
+                f"(see '{ctx.command_path} --help')",
+                err=True,
+            )
+        return getattr(exc, "exit_code", 2)
     return code if isinstance(code, int) else 0
 
 
