@@ -205,7 +205,9 @@ class DatasetWriter:
     Everything goes to a hidden temporary folder beside ``out``; only when the
     ``with`` block ends without an exception is it renamed to ``out`` (replacing an
     existing dataset only if ``overwrite``). A failure or a kill leaves no half
-    dataset at ``out``::
+    dataset at ``out``. Without ``overwrite`` an ``out`` that exists when the writer
+    starts, or that another writer created while this one ran, is refused with a
+    DetservoError and left as it is (:mod:`detservo.atomic`)::
 
         with DatasetWriter(out, spec) as w:
             name = w.copy_image(src_path, "train/img001.jpg")
