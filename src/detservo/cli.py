@@ -485,9 +485,12 @@ def train_cmd(
     data: Annotated[
         Path, typer.Option("--data", help="Canonical dataset (train split; val for validation).")
     ],
-    recipe: Annotated[Path, typer.Option(help="Training recipe (YAML).")] = Path(
-        "training/fast.yaml"
-    ),
+    recipe: Annotated[
+        Path | None,
+        typer.Option(
+            help="Training recipe (YAML; default training/fast.yaml, with --resume the run's own)."
+        ),
+    ] = None,
     model: Annotated[
         str | None, typer.Option(help="torchvision detection model name (overrides the recipe).")
     ] = None,
@@ -501,7 +504,10 @@ def train_cmd(
     train: Annotated[
         str | None, typer.Option("--train", help="head | head+neck | all (overrides the recipe).")
     ] = None,
-    epochs: Annotated[int | None, typer.Option(help="Epochs (overrides the recipe).")] = None,
+    epochs: Annotated[
+        int | None,
+        typer.Option(help="Epochs (overrides the recipe; with --resume: train on to this epoch)."),
+    ] = None,
     batch_size: Annotated[
         int | None, typer.Option(help="Batch size per process (overrides the recipe).")
     ] = None,
@@ -515,7 +521,11 @@ def train_cmd(
         Path | None, typer.Option(help="Run folder (default: runs/RECIPE, the recipe's name).")
     ] = None,
     resume: Annotated[
-        bool, typer.Option(help="Continue the run in OUT from weights/last.pt.")
+        bool,
+        typer.Option(
+            help="Continue the run in OUT from weights/last.pt, under its saved recipe "
+            "(--epochs, --workers and --precision may change; other changes are refused)."
+        ),
     ] = False,
     force: Annotated[
         bool, typer.Option(help="With --resume: accept changed training annotations.")
@@ -538,7 +548,15 @@ def train_cmd(
     from detservo.training.loop import train as run_training
     from detservo.training.recipe import load_recipe
 
-    cfg = load_recipe(recipe).replace(
+    _check_range("--epochs", epochs, 1)
+    _check_range("--batch-size", batch_size, 1)
+    _check_range("--workers", workers, 0)
+    _check_range("--max-steps", max_steps, 1)
+    if train is not None and train not in ("head", "head+neck", "all"):
+        raise DetservoError(f"--train must be head, head+neck or all, not '{train}'")
+    if precision is not None and precision not in ("fp32", "bf16", "auto"):
+        raise DetservoError(f"--precision must be fp32, bf16 or auto, not '{precision}'")
+    overrides = dict(
         model=model,
         weights=weights,
         train=train,
@@ -547,9 +565,9 @@ def train_cmd(
         precision=precision,
         workers=workers,
     )
-    if cfg.train not in ("head", "head+neck", "all"):
-        raise DetservoError(f"--train must be head, head+neck or all, not '{cfg.train}'")
-    out = out or Path("runs") / recipe.stem
+    recipe_path = recipe or Path("training/fast.yaml")
+    cfg = load_recipe(recipe) if recipe is not None or not resume else None
+    out = out or Path("runs") / recipe_path.stem
     result = run_training(
         data,
         cfg,
@@ -558,8 +576,9 @@ def train_cmd(
         force=force,
         explicit_train=train is not None,
         max_steps_per_epoch=max_steps,
+        overrides=overrides,
     )
-    typer.echo(f"best val mAP@0.5 {result.best_map50:.4f}; run folder {result.run_dir}")
+    typer.echo(result.summary())
 
 
 @app.command("eval")

@@ -154,10 +154,9 @@ def test_train_writes_run_folder_and_resume_is_exact(tiny, tmp_path):
     straight = train(tiny, recipe(epochs=2), tmp_path / "straight", max_steps_per_epoch=2)
     run = tmp_path / "resumed"
     train(tiny, recipe(epochs=1), run, max_steps_per_epoch=2)
-    # the killed run is continued with its saved recipe, extended to 2 epochs by the resume
-    ckpt = load_checkpoint(run / "weights" / "last.pt")
-    ckpt["recipe"]["epochs"] = 2
-    save_checkpoint(run / "weights" / "last.pt", ckpt)
+    # continued under its saved recipe, extended to 2 epochs: from the resumed step on the
+    # learning rate is that of a 2-epoch run (the first epoch's rates coincide here: a
+    # 1-step warm-up, then the peak)
     resumed = train(tiny, recipe(epochs=2), run, resume=True, max_steps_per_epoch=2)
     a, b = straight.model.state_dict(), resumed.model.state_dict()
     assert all(torch.equal(a[k], b[k]) for k in a)

@@ -5,7 +5,13 @@ the scheduled learning rate; then validation (darknet-style mAP at IoU 0.5 and
 0.75 through :mod:`detservo.evaluation`), the epoch's row in ``metrics.csv`` and
 ``train_log.jsonl``, curves and sample predictions as PNG, and ``weights/last.pt``
 (and ``best.pt`` when mAP@0.5 improved), each written atomically. Training stops
-after ``patience`` validations without improvement.
+after ``patience`` validations without improvement. Without a val split nothing is
+validated and ``best.pt`` is the epoch of the lowest mean training loss.
+
+The run folder: a new run needs a new or empty folder, or one an earlier run left
+before its first checkpoint (no ``weights/*.pt``: it is started over); a folder that
+holds a checkpoint is continued only with ``resume``, under the recipe saved in
+``last.pt`` (:func:`resumed_recipe` says what may change).
 """
 
 from __future__ import annotations
@@ -14,9 +20,12 @@ import csv
 import json
 import math
 import random
+import sys
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -25,7 +34,7 @@ import yaml
 
 from detservo.config import to_dict
 from detservo.datasets.canonical import Dataset, load
-from detservo.errors import DetservoError
+from detservo.errors import ConfigError, DetservoError
 from detservo.evaluation.metrics import evaluate
 from detservo.training import distributed
 from detservo.training.backbone_transfer import has_fpn_body, ssdlite_backbone_as_fpn_body
@@ -68,10 +77,107 @@ METRIC_COLUMNS = (
 
 @dataclass
 class TrainResult:
+    """``best_map50`` is the best val mAP@0.5, None when nothing was validated (no val
+    split); ``best_epoch`` the epoch saved as best.pt (None when no epoch was trained)."""
+
     run_dir: Path
-    best_map50: float
+    best_map50: float | None
     history: list[dict]
     model: torch.nn.Module
+    best_epoch: int | None = None
+    validated: bool = True
+
+    @property
+    def last_epoch(self) -> int:
+        return self.history[-1]["epoch"] if self.history else 0
+
+    def summary(self) -> str:
+        """One line: the best val mAP, or that nothing was validated, and the checkpoints."""
+        folder = f"run folder {self.run_dir}"
+        if self.best_epoch is None:
+            return f"no epoch trained; {folder}"
+        if not self.validated:
+            loss = next(r["loss"] for r in self.history if r["epoch"] == self.best_epoch)
+            return (
+                "no validation (the dataset has no val split): weights/best.pt is epoch "
+                f"{self.best_epoch} (lowest training loss {loss:.4f}), weights/last.pt epoch "
+                f"{self.last_epoch}; {folder}"
+            )
+        return (
+            f"best val mAP@0.5 {self.best_map50:.4f} (epoch {self.best_epoch}, weights/best.pt); "
+            f"{folder}"
+        )
+
+
+RESUME_MAY_CHANGE = ("epochs", "workers", "precision")
+"""Recipe values a resumed run may change: how far it trains, and how the same
+computation is run (data loader processes, numeric precision)."""
+
+RESUME_REASONS = {
+    "model": "the checkpoint holds that model's weights",
+    "weights": "a resumed run starts from its own last.pt, not from other weights",
+    "train": "the frozen layers and the optimiser's parameters were set up for it",
+    "batch_size": "the optimiser state, the data order and the step count were made at it",
+    "input_size": "the model was built and trained at it",
+    "anchor_scales": "the box head was trained against those anchors",
+    "optimizer": "the optimiser state was made with it",
+    "schedule": "the learning rates so far followed it",
+}
+
+RUN_FILES = {"config.yaml", "train_log.jsonl", "metrics.csv", "curves.png", "samples.png"}
+"""What a run writes besides ``weights/``."""
+
+
+def resumed_recipe(
+    saved: TrainRecipe,
+    given: TrainRecipe | None,
+    overrides: Mapping[str, Any],
+    where,
+    epochs_done: int,
+) -> TrainRecipe:
+    """The recipe a resumed run continues under: the ``saved`` one, with the values in
+    :data:`RESUME_MAY_CHANGE` taken from ``overrides`` (command-line values) or ``given``
+    (a recipe passed again). Any other difference is refused, with the reason.
+
+    More or fewer epochs are safe because the learning rate is a pure function of the
+    optimiser step and the planned total (:mod:`detservo.training.schedule`): from the
+    resumed step on, the run follows the schedule of a run planned for the new number of
+    epochs (a step schedule's milestones are epochs and do not move; a cosine is
+    re-spread over the new total, so its rate at the resumed step changes once).
+    """
+    saved_values = to_dict(saved)
+    changes: dict[str, Any] = {}
+    sources = []
+    if given is not None:
+        sources.append(("the recipe", to_dict(given)))
+    sources.append(("the command line", {k: v for k, v in overrides.items() if v is not None}))
+    for source, values in sources:
+        for key, value in values.items():
+            if value == saved_values[key]:
+                continue
+            if key in RESUME_MAY_CHANGE:
+                changes[key] = value
+                continue
+            flag = f"--{key.replace('_', '-')} {value}" if source == "the command line" else None
+            asked = flag or f"{key} {value!r} in {source}"
+            reason = RESUME_REASONS.get(key, "the run so far was trained with it")
+            raise DetservoError(
+                f"--resume continues the run under its saved recipe: {asked} differs from the "
+                f"run's {saved_values[key]!r} ({reason}); start a new run in another --out "
+                "to change it",
+                where=where,
+            )
+    epochs = changes.get("epochs")
+    if epochs is not None and epochs < epochs_done:
+        raise DetservoError(
+            f"--epochs {epochs}: the run has already trained {epochs_done} epochs "
+            f"(ask for {epochs_done} or more)",
+            where=where,
+        )
+    try:
+        return saved.replace(**changes)
+    except ConfigError as exc:
+        raise DetservoError(exc.problem, where=where) from None
 
 
 CALIBRATION_IMAGES = 32
@@ -199,18 +305,31 @@ def _worker_init(_worker_id: int) -> None:
 
 def train(
     data: str | Path,
-    recipe: TrainRecipe,
+    recipe: TrainRecipe | None,
     out: str | Path,
     *,
     resume: bool = False,
     force: bool = False,
     explicit_train: bool = False,
     max_steps_per_epoch: int | None = None,
+    overrides: Mapping[str, Any] | None = None,
 ) -> TrainResult:
-    """Train per ``recipe`` on the dataset ``data`` into the run folder ``out``."""
+    """Train per ``recipe`` (with ``overrides``, e.g. command-line values, applied) on the
+    dataset ``data`` into the run folder ``out``.
+
+    With ``resume`` the run in ``out`` continues under the recipe saved in its last.pt;
+    ``recipe`` (None: the saved one) and ``overrides`` may change only what
+    :func:`resumed_recipe` allows.
+    """
+    if max_steps_per_epoch is not None and max_steps_per_epoch < 1:
+        raise DetservoError(f"max steps per epoch must be >= 1, got {max_steps_per_epoch}")
+    if recipe is None and not resume:
+        raise DetservoError("a recipe is needed to start a run")
     ctx = distributed.setup()
     try:
-        trainer = Trainer(ctx, Path(data), recipe, Path(out), resume, force, explicit_train)
+        trainer = Trainer(
+            ctx, Path(data), recipe, Path(out), resume, force, explicit_train, overrides or {}
+        )
         return trainer.run(max_steps_per_epoch)
     finally:
         distributed.teardown(ctx)
@@ -224,11 +343,12 @@ class Trainer:
         self,
         ctx,
         data: Path,
-        recipe: TrainRecipe,
+        recipe: TrainRecipe | None,
         out: Path,
         resume: bool,
         force: bool,
         explicit_train: bool,
+        overrides: Mapping[str, Any],
     ):
         self.ctx, self.data, self.out = ctx, data, out
         self.dataset = load(data)
@@ -238,13 +358,18 @@ class Trainer:
         self.val_split = self.dataset.get("val")
         self.ann_hash = annotations_hash(self.train_split.to_coco())
         self.last_path = out / "weights" / "last.pt"
-        if out.exists() and not resume and (out / "weights").exists():
-            raise DetservoError(
-                "run folder exists (pass --resume to continue it, or choose another --out)",
-                where=out,
-            )
         checkpoint = self._checkpoint_to_resume(force) if resume else None
-        self.recipe = recipe = _recipe_from(checkpoint["recipe"]) if checkpoint else recipe
+        if checkpoint:
+            saved = _recipe_from(checkpoint["recipe"])
+            recipe = resumed_recipe(saved, recipe, overrides, out, checkpoint["epoch"])
+            self.resume_note = _schedule_note(
+                saved, recipe, checkpoint["step"], checkpoint["epoch"]
+            )
+        else:
+            recipe = recipe.replace(**overrides)
+            self.resume_note = None
+            self._claim_run_folder()
+        self.recipe = recipe
         torch.manual_seed(recipe.seed)
         random.seed(recipe.seed)
         np.random.seed(recipe.seed % 2**32)
@@ -277,6 +402,8 @@ class Trainer:
         self.generator = torch.Generator().manual_seed(recipe.seed)
         self.sampler, self.loader = self._make_loader()
         self.epoch, self.step, self.best, self.stale, self.history = 0, 0, -math.inf, 0, []
+        self.best_epoch = None
+        self.validated = self.val_split is not None and len(self.val_split) > 0
         if checkpoint:
             self.optimizer.load_state_dict(checkpoint["optimizer"])
             self.epoch, self.step, self.stale = (
@@ -285,10 +412,57 @@ class Trainer:
                 checkpoint["stale"],
             )
             self.best, self.history = checkpoint["best_map"], checkpoint["history"]
+            self.best_epoch = checkpoint.get("best_epoch", _epoch_scoring(self.history, self.best))
             _set_rng_state(checkpoint["rng"], self.generator)
         self.log = _Log(out, ctx.is_main)
 
+    def _claim_run_folder(self) -> None:
+        """Refuse an ``out`` that holds a checkpoint or other files; clear the files of a
+        run that stopped before its first checkpoint, so that it starts over."""
+        out = self.out
+        if not out.exists():
+            return
+        if not out.is_dir():
+            raise DetservoError("run folder is not a folder", where=out)
+        weights = out / "weights"
+        if weights.is_dir() and any(p.suffix == ".pt" for p in weights.iterdir()):
+            raise DetservoError(
+                "run folder exists (pass --resume to continue it, or choose another --out)",
+                where=out,
+            )
+        stray = sorted(
+            p.name
+            for p in out.iterdir()
+            if p.name not in RUN_FILES and p.name != "weights" and not p.name.startswith(".")
+        )
+        if weights.exists() and not weights.is_dir():
+            stray.insert(0, "weights")
+        elif weights.is_dir():
+            stray += [f"weights/{p.name}" for p in weights.iterdir() if not p.name.startswith(".")]
+        if stray:
+            raise DetservoError(
+                f"--out holds files that are not a run's ({stray[0]}); choose a new or empty "
+                "folder",
+                where=out,
+            )
+        left = [out / n for n in sorted(RUN_FILES) if (out / n).exists()]
+        if left and self.ctx.is_main:
+            for path in left:
+                path.unlink()
+            sys.stderr.write(
+                f"note: {out}: an earlier run stopped before its first checkpoint; starting "
+                "it over\n"
+            )
+
     def _checkpoint_to_resume(self, force: bool) -> dict:
+        if not self.out.is_dir():
+            raise DetservoError("no run to resume: the folder does not exist", where=self.out)
+        if not self.last_path.is_file():
+            raise DetservoError(
+                "no checkpoint to resume: the run stopped before its first epoch ended; "
+                "run the same command without --resume to start it over",
+                where=self.last_path,
+            )
         checkpoint = load_checkpoint(self.last_path)
         if checkpoint.get("annotations_hash") != self.ann_hash and not force:
             raise DetservoError(
@@ -335,6 +509,9 @@ class Trainer:
             else min(len(self.loader), max_steps_per_epoch)
         )
         self._write_config()
+        if self.resume_note and self.ctx.is_main:
+            self.log.event({"event": "resume", "note": self.resume_note})
+            sys.stderr.write(f"note: {self.resume_note}\n")
         self.log.event(
             {
                 "event": "start",
@@ -363,11 +540,24 @@ class Trainer:
                 score = row.get("map50", -row["loss"])
                 improved = score > self.best
                 self.best, self.stale = (score, 0) if improved else (self.best, self.stale + 1)
+                if improved:
+                    self.best_epoch = self.epoch
             self.history.append(row)
             self.save(row, improved, predictions)
             distributed.barrier(self.ctx)
-        self.log.event({"event": "end", "best": self.best, "epochs": len(self.history)})
-        return TrainResult(self.out, self.best, self.history, self.model)
+        best = self.best if self.validated and self.best_epoch is not None else None
+        self.log.event(
+            {
+                "event": "end",
+                "best_map50": best,
+                "best_epoch": self.best_epoch,
+                "validated": self.validated,
+                "epochs": len(self.history),
+            }
+        )
+        return TrainResult(
+            self.out, best, self.history, self.model, self.best_epoch, self.validated
+        )
 
     def train_epoch(self, steps: int, total_steps: int) -> dict:
         """One pass over the training data (at most ``steps`` optimiser steps); the epoch's row."""
@@ -500,6 +690,7 @@ class Trainer:
             "epoch": self.epoch,
             "step": self.step,
             "best_map": self.best,
+            "best_epoch": self.best_epoch,
             "stale": self.stale,
             "history": self.history,
             "rng": _rng_state(self.generator),
@@ -544,6 +735,29 @@ def _make_optimizer(model: torch.nn.Module, recipe: TrainRecipe) -> torch.optim.
             params, lr=opt.lr, momentum=opt.momentum, weight_decay=opt.weight_decay
         )
     return torch.optim.AdamW(params, lr=opt.lr, weight_decay=opt.weight_decay)
+
+
+def _epoch_scoring(history: list[dict], best: float) -> int | None:
+    """The epoch whose score (val mAP@0.5, else minus the loss) is ``best``, for
+    checkpoints that do not record it."""
+    for row in history:
+        if row.get("map50", -row["loss"]) == best:
+            return row["epoch"]
+    return None
+
+
+def _schedule_note(saved: TrainRecipe, recipe: TrainRecipe, step: int, epoch: int) -> str | None:
+    """A line for a resumed run whose number of epochs changed, or None."""
+    if saved.epochs == recipe.epochs:
+        return None
+    note = (
+        f"resuming after epoch {epoch}: training to epoch {recipe.epochs} (planned: {saved.epochs})"
+    )
+    if recipe.schedule.kind == "cosine":
+        note += (
+            f"; the cosine learning rate now decays over {recipe.epochs} epochs from step {step} on"
+        )
+    return note
 
 
 def _recipe_from(saved: dict) -> TrainRecipe:

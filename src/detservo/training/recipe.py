@@ -1,12 +1,14 @@
 """Training recipes: strict YAML (``training/*.yaml``) -> :class:`TrainRecipe`.
 
-Every key is checked (unknown keys are errors naming the key and the file); the
-command line may override a few (model, weights, train, epochs, batch size).
+Every key is checked (unknown keys are errors naming the key and the file), and
+every number is checked against its range; the command line may override a few
+(model, weights, train, epochs, batch size, precision, workers).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -27,8 +29,12 @@ class OptimizerConfig:
     weight_decay: float = 4e-5
 
     def __post_init__(self):
-        if not self.lr > 0:
-            raise ValueError(f"optimizer.lr must be > 0, got {self.lr}")
+        if not (self.lr > 0 and math.isfinite(self.lr)):
+            raise ValueError(f"lr must be a finite number > 0, got {self.lr}")
+        if not 0 <= self.momentum < 1:
+            raise ValueError(f"momentum must be in [0, 1), got {self.momentum}")
+        if not (self.weight_decay >= 0 and math.isfinite(self.weight_decay)):
+            raise ValueError(f"weight_decay must be a finite number >= 0, got {self.weight_decay}")
 
 
 @dataclass(frozen=True)
@@ -43,6 +49,18 @@ class ScheduleConfig:
     min_lr_factor: float = 0.01
     milestones: tuple[int, ...] = ()
     gamma: float = 0.1
+
+    def __post_init__(self):
+        if self.warmup_iters < 0:
+            raise ValueError(f"warmup_iters must be >= 0, got {self.warmup_iters}")
+        if not 0 < self.warmup_factor <= 1:
+            raise ValueError(f"warmup_factor must be in (0, 1], got {self.warmup_factor}")
+        if not 0 <= self.min_lr_factor <= 1:
+            raise ValueError(f"min_lr_factor must be in [0, 1], got {self.min_lr_factor}")
+        if not (self.gamma > 0 and math.isfinite(self.gamma)):
+            raise ValueError(f"gamma must be a finite number > 0, got {self.gamma}")
+        if any(m < 0 for m in self.milestones):
+            raise ValueError(f"milestones must be epochs >= 0, got {list(self.milestones)}")
 
 
 @dataclass(frozen=True)
@@ -82,15 +100,35 @@ class TrainRecipe:
     sample_images: int = 8
 
     def __post_init__(self):
-        for name in ("epochs", "batch_size", "input_size"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        for name in ("roi_samples", "proposals"):
-            if getattr(self, name) is not None and getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        least = {
+            "epochs": 1,
+            "batch_size": 1,
+            "input_size": 1,
+            "patience": 1,
+            "val_every": 1,
+            "bn_batches": 0,
+            "workers": 0,
+            "max_detections": 1,
+            "sample_images": 0,
+            "roi_samples": 1,
+            "proposals": 1,
+        }
+        for name, low in least.items():
+            value = getattr(self, name)
+            if value is not None and value < low:
+                raise ValueError(f"{name} must be >= {low}, got {value}")
+        if not 0 <= self.val_score_threshold <= 1:
+            raise ValueError(
+                f"val_score_threshold must be in [0, 1], got {self.val_score_threshold}"
+            )
 
     def replace(self, **changes: Any) -> TrainRecipe:
-        return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})
+        """A copy with the given (not None) values; a value out of range is a ConfigError
+        naming the key."""
+        try:
+            return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})
+        except (ValueError, TypeError) as exc:
+            raise ConfigError(str(exc)) from None
 
 
 def load_recipe(path: str | Path | dict) -> TrainRecipe:
