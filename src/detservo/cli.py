@@ -682,6 +682,12 @@ def eval_cmd(
                     f"{s['model_ips']:.1f} model alone; {s['runtime']}, batch 1, {s['threads']} "
                     f"threads on {s['cpu']}, median of {s['repeats']} runs"
                 )
+            if m.get("degenerate_boxes"):
+                n = m["degenerate_boxes"]
+                typer.echo(
+                    f"{m['name']}: {n} degenerate box{'' if n == 1 else 'es'} (zero width or "
+                    "height) scored as misses"
+                )
             for line in m.get("convention_notes", []):
                 typer.echo(f"  - {line}")
         from detservo.evaluation.report import int8_comparisons
@@ -716,6 +722,10 @@ def export_cmd(
         ),
     ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the card as JSON.")] = False,
+    overwrite: Annotated[
+        bool,
+        typer.Option(help="Replace NAME.onnx and NAME.json (and the INT8 pair) if they exist."),
+    ] = False,
 ):
     """Export a checkpoint to ONNX (opset 17, fixed input) with its card.
 
@@ -728,11 +738,14 @@ def export_cmd(
     _check_out(out, "file")
     import json
 
-    from detservo.export.onnx_export import export_checkpoint
+    from detservo.export.onnx_export import check_outputs, export_checkpoint
 
     if int8 and calib is None:
         raise DetservoError("--int8 needs --calib DIR (images to calibrate on)")
-    card = export_checkpoint(checkpoint, out, samples=samples, proposals=proposals)
+    check_outputs(out, overwrite, int8=int8)
+    card = export_checkpoint(
+        checkpoint, out, samples=samples, proposals=proposals, overwrite=overwrite
+    )
     cards = [card]
     if int8:
         from detservo.export.quantize import quantize_export

@@ -9,7 +9,7 @@ import onnx
 import pytest
 
 from detservo.errors import DetservoError
-from detservo.export.card import sha256_file
+from detservo.export.card import SEAL_KEY, read_card, robot_fields, sha256_file
 from detservo.export.parity import ParityError, compare_detections
 from detservo.export.runtime import OnnxModel, RawDetections, batched_nms
 
@@ -22,6 +22,7 @@ def test_export_writes_model_card_and_metadata(exported, ssd_checkpoint):
     assert json.loads(meta["detservo.classes"]) == ["disc", "block", "wedge"]
     assert json.loads(meta["detservo.input_size"]) == [320, 320]
     assert json.loads(meta["detservo.preprocessing"])["colour"] == "RGB"
+    assert json.loads(meta[SEAL_KEY]) == robot_fields(read_card(path.with_suffix(".json")))
     dims = [d.dim_value for d in m.graph.input[0].type.tensor_type.shape.dim]
     assert dims == [1, 3, 320, 320]  # fixed input size
     on_disk = json.loads(path.with_suffix(".json").read_text())
@@ -67,7 +68,9 @@ def test_wrong_checksum_or_class_list_is_refused(exported):
     bad = json.loads(json.dumps(good))
     bad["classes"][0]["name"] = "cone"
     card_file.write_text(json.dumps(bad))
-    with pytest.raises(DetservoError, match=r"refused: detservo\.classes") as info:
+    with pytest.raises(
+        DetservoError, match=r'refused: card field classes\[0\]\.name is "cone", the model was '
+    ) as info:
         OnnxModel(path)
     assert "\n" not in str(info.value)
     # a changed ONNX file (one byte in the middle): the checksum disagrees

@@ -140,6 +140,10 @@ def test_crafted_checkpoint_is_refused(tmp_path):
 def test_checkpoint_round_trip(tmp_path):
     state = {
         "model": {"w": torch.ones(2)},
+        "model_name": "ssdlite320_mobilenet_v3_large",
+        "num_classes": 1,
+        "input_size": 320,
+        "spec": {"classes": [{"name": "disc"}]},
         "epoch": 3,
         "rng": {"python": (3, (1, 2), None)},
         "recipe": {"a": [1, 2]},

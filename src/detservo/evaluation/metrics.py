@@ -18,6 +18,10 @@ original image, in the bins of ``SIZE_BINS`` (COCO's small / medium / large at 3
 
 ``conventions`` (optional): VOC 11-point and Ultralytics-style AP from the same
 matcher with their own rules, to show where the numbers differ.
+
+``degenerate_boxes``: the detections whose box has zero width or height (a box
+clipped at the frame's edge); they overlap nothing, so every convention scores them as
+false positives.
 """
 
 from __future__ import annotations
@@ -218,11 +222,15 @@ def _by_size(gt, precision: np.ndarray, iou_thr: np.ndarray) -> dict[str, Any]:
 def evaluate(
     split: Split, predictions: Sequence[dict], names: list[str], conventions: bool = False
 ) -> dict[str, Any]:
-    """The ``darknet`` and ``coco`` blocks of the eval JSON (and ``conventions`` if asked)."""
+    """The ``darknet`` and ``coco`` blocks of the eval JSON (and ``conventions`` if asked),
+    and the count of ``degenerate_boxes``."""
+    from detservo.evaluation.predictions import count_degenerate
+
     gt, dets = group_by_class(split, predictions, len(names))
     result = {
         "darknet": darknet_block(gt, dets, names),
         "coco": coco_block(split, predictions, names),
+        "degenerate_boxes": count_degenerate(predictions),
     }
     if conventions:
         result["conventions"] = conventions_block(gt, dets, names)

@@ -62,6 +62,13 @@ def table_rows(models: list[dict[str, Any]], names: list[str]) -> list[tuple[str
                 rows.append(
                     (f"{label} mAP @{t}", [fmt(m["conventions"][t][style]["map"]) for m in models])
                 )
+    if any(m.get("degenerate_boxes") for m in models):
+        rows.append(
+            (
+                "degenerate boxes (zero width or height), scored as misses",
+                [str(m.get("degenerate_boxes", 0)) for m in models],
+            )
+        )
     rows.append(("inferences/s (pre + model + post)", [fmt(m.get("ips"), 1) for m in models]))
     rows.append(("inferences/s (model alone)", [fmt(m.get("model_ips"), 1) for m in models]))
     rows.append(("threads", [str(m.get("threads")) for m in models]))

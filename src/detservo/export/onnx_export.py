@@ -2,16 +2,20 @@
 
 Steps: load the checkpoint; trace the graph (:mod:`detservo.export.graph`: ``ssd-raw``
 for SSD / SSDlite, ``torchvision-full`` otherwise) at the fixed input size; write the
-contract metadata into the ONNX file; run the ONNX model through the robot-side
-runtime and the torch model on the sample frames and compare
-(:mod:`detservo.export.parity`; a mismatch fails the export and leaves no file);
-write the card with the file's sha256.
+contract metadata into the ONNX file (with the card's robot fields, see
+:mod:`detservo.export.card`); run the ONNX model through the robot-side runtime and the
+torch model on the sample frames and compare (:mod:`detservo.export.parity`; a mismatch
+fails the export and leaves no file); write the card with the file's sha256.
+
+An existing ``NAME.onnx`` or ``NAME.json`` is refused before any work unless
+``overwrite`` is given; without it the files are also published with a rename that
+refuses a target another writer created meanwhile (:func:`detservo.atomic.atomic_file`).
 """
 
 from __future__ import annotations
 
 import datetime as _dt
-import tempfile
+import os
 import warnings
 from pathlib import Path
 from typing import Any
@@ -19,7 +23,15 @@ from typing import Any
 import numpy as np
 
 from detservo.errors import DetservoError
-from detservo.export.card import CARD_FORMAT, card_path, onnx_metadata, sha256_file, write_card
+from detservo.export.card import (
+    CARD_FORMAT,
+    RESIZE,
+    card_path,
+    onnx_metadata,
+    sha256_file,
+    validate_robot_fields,
+    write_card,
+)
 
 OPSET = 17
 GRAPH_CHOICE = {
@@ -115,7 +127,7 @@ def build_card(ck, checkpoint, graph_kind, model, width, height, onnx_name) -> d
             "dtype": "float32",
             "colour": "RGB",
             "scale": 1 / 255,
-            "resize": "stretch to width x height, bilinear, half-pixel centres",
+            "resize": RESIZE,
             "mean": [float(v) for v in t.image_mean],
             "std": [float(v) for v in t.image_std],
             "normalisation_in_graph": True,
@@ -219,26 +231,42 @@ def check_parity(model, onnx_path: Path, card: dict, frames: list[np.ndarray]):
     return ParityResult(len(frames), n, box, score)
 
 
+def check_outputs(out: str | Path, overwrite: bool, int8: bool = False) -> list[Path]:
+    """The files an export to ``out`` writes (NAME.onnx, NAME.json and, with ``int8``,
+    NAME-int8.onnx and its card); refuses a non-.onnx ``out``, and without ``overwrite``
+    any of them that exists."""
+    out = Path(out)
+    if out.suffix != ".onnx":
+        raise DetservoError("the output must be a .onnx path", where=out)
+    paths = [out, card_path(out)]
+    if int8:
+        from detservo.export.quantize import int8_path
+
+        paths += [int8_path(out), card_path(int8_path(out))]
+    if not overwrite:
+        for p in paths:
+            if os.path.lexists(p):
+                raise DetservoError("output exists (pass --overwrite to replace it)", where=p)
+    return paths
+
+
 def export_checkpoint(
     checkpoint: str | Path,
     out: str | Path,
     samples: str | Path | None = None,
-    overwrite: bool = True,
+    overwrite: bool = False,
     proposals: int | None = None,
 ) -> dict[str, Any]:
     """Export ``checkpoint`` to ``out`` (NAME.onnx) and its card NAME.json; returns the card.
+    Without ``overwrite`` an existing NAME.onnx or NAME.json is refused before any work.
     ``proposals`` (R-CNN only): the RPN proposals per image the graph keeps, in place of the
     checkpoint recipe's (:func:`~detservo.training.registry.set_inference_limits`)."""
-    import shutil
-
+    from detservo.atomic import atomic_file
     from detservo.export.graph import is_ssd
     from detservo.export.torch_model import load_torch_model
 
     out = Path(out)
-    if out.suffix != ".onnx":
-        raise DetservoError("the output must be a .onnx path", where=out)
-    if out.exists() and not overwrite:
-        raise DetservoError("output exists", where=out)
+    check_outputs(out, overwrite)
     model, ck = load_torch_model(checkpoint, proposals=proposals)
     frames = sample_frames(samples)
     graph_kind = "ssd-raw" if is_ssd(model) else "torchvision-full"
@@ -246,9 +274,8 @@ def export_checkpoint(
         frames = sample_frames(None, size=(model.transform.max_size, model.transform.min_size[-1]))
     width, height = graph_input_size(model, ck, frames)
     card = build_card(ck, checkpoint, graph_kind, model, width, height, out.name)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=out.parent, prefix=f".{out.stem}-") as tmp:
-        tmp_onnx = Path(tmp) / out.name
+    validate_robot_fields(card, where=checkpoint)
+    with atomic_file(out, overwrite=overwrite) as tmp_onnx:
         trace_to_onnx(model, graph_kind, width, height, tmp_onnx)
         add_metadata(tmp_onnx, onnx_metadata(card))
         card["sha256"] = sha256_file(tmp_onnx)
@@ -257,6 +284,5 @@ def export_checkpoint(
             **parity.to_json(),
             "samples": str(samples) if samples else "seeded noise frames",
         }
-        shutil.move(str(tmp_onnx), out)
-    write_card(card_path(out), card)
+    write_card(card_path(out), card, overwrite=overwrite)
     return card

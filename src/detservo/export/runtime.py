@@ -14,6 +14,7 @@ x0 = x * W0 / W, y0 = y * H0 / H.
 
 from __future__ import annotations
 
+import numbers
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +24,7 @@ import cv2
 import numpy as np
 
 from detservo.errors import DetservoError
-from detservo.export.card import card_path, check_contract, read_card
+from detservo.export.card import card_path, check_contract, read_card, validate_card
 
 
 @dataclass
@@ -119,7 +120,8 @@ def session_options(threads: int | None):
 
 
 class OnnxModel:
-    """An exported model and its card, contract checked at load.
+    """An exported model and its card, the card's fields and the contract checked at load
+    (:func:`~detservo.export.card.validate_card`, :func:`~detservo.export.card.check_contract`).
 
     ``__call__(frame, colour)`` -> :class:`RawDetections` in the frame's pixels.
     ``score_threshold`` defaults to the card's (the robot default); evaluation passes a
@@ -136,9 +138,19 @@ class OnnxModel:
         import onnxruntime as ort
 
         self.path = Path(onnx_path)
+        if score_threshold is not None and not (
+            isinstance(score_threshold, numbers.Real)
+            and not isinstance(score_threshold, bool)
+            and 0.0 <= score_threshold <= 1.0
+        ):
+            raise DetservoError(f"score threshold must be in [0, 1], not {score_threshold!r}")
         if not self.path.is_file():
             raise DetservoError("ONNX model not found", where=self.path)
-        self.card = card if isinstance(card, dict) else read_card(card or card_path(self.path))
+        if isinstance(card, dict):
+            validate_card(card, where=self.path)
+            self.card = card
+        else:
+            self.card = read_card(card or card_path(self.path))
         try:
             self.session = ort.InferenceSession(
                 str(self.path), session_options(threads), providers=["CPUExecutionProvider"]

@@ -38,7 +38,7 @@ def load_torch_model(
         int(ck["input_size"]),
         tuple(scales) if scales is not None else None,
     )
-    model.load_state_dict(model_state(ck))
+    _load_weights(model, model_state(ck), ck, checkpoint)
     model.eval()
     set_inference_limits(
         model,
@@ -47,6 +47,29 @@ def load_torch_model(
         recipe.get("proposals") if proposals is None else proposals,
     )
     return model, ck
+
+
+def _load_weights(model: torch.nn.Module, state: dict, ck: dict[str, Any], where) -> None:
+    """Load ``state`` into ``model``; one line naming the checkpoint where the tensors do
+    not fit (missing, unexpected or of another shape)."""
+    what = f"a {ck['model_name']} with {ck['num_classes']} classes at input {ck['input_size']}"
+    try:
+        result = model.load_state_dict(state, strict=False)
+    except RuntimeError as exc:  # a tensor of another shape
+        lines = [x.strip() for x in str(exc).splitlines() if x.strip().startswith("size mismatch")]
+        detail = lines[0][:200] if lines else type(exc).__name__
+        raise DetservoError(
+            f"checkpoint weights do not fit {what} ({detail})", where=where
+        ) from None
+    problems = [
+        f"{len(keys)} {kind} (first: {keys[0]})"
+        for kind, keys in (("missing", result.missing_keys), ("unexpected", result.unexpected_keys))
+        if keys
+    ]
+    if problems:
+        raise DetservoError(
+            f"checkpoint weights do not fit {what}: tensors {', '.join(problems)}", where=where
+        )
 
 
 def class_names(ck: dict[str, Any]) -> list[str]:

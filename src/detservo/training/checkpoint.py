@@ -11,6 +11,12 @@ A checkpoint is a dict of tensors, numbers, strings, lists and dicts:
 
 Nothing in it needs code to unpickle, so :func:`load_checkpoint` uses
 ``torch.load(weights_only=True)`` and refuses anything else with a clear message.
+Each refusal is one :class:`~detservo.errors.DetservoError` naming the file: an empty
+file; a file that is neither a zip archive (torch's format) nor a pickle; a torch file
+that is corrupt; one whose pickle would need code to load; and, for a checkpoint in
+this format, a missing or wrongly typed ``model``, ``model_name``, ``num_classes``,
+``input_size`` or ``spec`` (:func:`check_checkpoint`; :func:`check_resume_state` for the
+training state that ``--resume`` needs).
 """
 
 from __future__ import annotations
@@ -18,6 +24,8 @@ from __future__ import annotations
 import hashlib
 import json
 import pickle
+import re
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +35,10 @@ from detservo.atomic import atomic_file
 from detservo.errors import DetservoError
 
 FORMAT = "detservo-checkpoint/1"
+RESUME_KEYS = ("optimizer", "epoch", "step", "best_map", "stale", "history", "rng", "recipe")
+_ZIP_MAGIC = b"PK\x03\x04"
+_PICKLE_PROTOCOL = 0x80
+_CODE_WORDS = re.compile(r"GLOBAL|global|reduce|REDUCE|BUILD|allowlist|add_safe_globals")
 
 
 def save_checkpoint(path: str | Path, state: dict[str, Any]) -> None:
@@ -34,26 +46,131 @@ def save_checkpoint(path: str | Path, state: dict[str, Any]) -> None:
         torch.save({"format": FORMAT, **state}, tmp)
 
 
-def load_checkpoint(path: str | Path) -> dict[str, Any]:
-    """Load a checkpoint (ours, or a bare state dict) without running any pickled code."""
+def load_checkpoint(path: str | Path, resume: bool = False) -> dict[str, Any]:
+    """Load a checkpoint (ours, or a bare state dict) without running any pickled code.
+
+    Ours is checked by :func:`check_checkpoint`, and with ``resume`` also by
+    :func:`check_resume_state`."""
     path = Path(path)
     if not path.is_file():
         raise DetservoError("checkpoint not found", where=path)
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else exc.__class__.__name__
+    with open(path, "rb") as f:
+        head = f.read(4)
+    if not head:
+        raise DetservoError("not a checkpoint: the file is empty", where=path)
+    if head != _ZIP_MAGIC and head[0] != _PICKLE_PROTOCOL:
         raise DetservoError(
-            f"refused: not a plain-data checkpoint, loading it would run code ({first[:160]})",
+            "not a checkpoint: neither a zip archive (torch.save's format) nor a pickle; "
+            "another kind of file, or corrupt",
+            where=path,
+        )
+    try:
+        with warnings.catch_warnings():  # torch warns of pickle protocols it may not read
+            warnings.simplefilter("ignore")
+            data = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        detail = _unpickling_detail(exc)
+        if _CODE_WORDS.search(detail):
+            raise DetservoError(
+                f"refused: not a plain-data checkpoint, loading it would run code ({detail})",
+                where=path,
+            ) from None
+        raise DetservoError(
+            f"not a checkpoint, or a corrupt one: its pickle data is unreadable ({detail})",
             where=path,
         ) from None
-    except (RuntimeError, EOFError, ValueError) as exc:
+    except Exception as exc:  # torch reports a damaged file in several exception types
         raise DetservoError(
-            f"not a readable torch checkpoint ({str(exc).splitlines()[0][:160]})", where=path
+            f"not a checkpoint, or a corrupt one ({_first_line(exc)})", where=path
         ) from None
     if not isinstance(data, dict):
         raise DetservoError("checkpoint is not a dict", where=path)
+    if data.get("format") == FORMAT:
+        check_checkpoint(data, path)
+        if resume:
+            check_resume_state(data, path)
     return data
+
+
+def check_checkpoint(data: dict[str, Any], where: str | Path) -> None:
+    """Refuse (one line) a checkpoint of this format that lacks, or mistypes, what a model
+    is rebuilt from: ``model`` (tensors by name), ``model_name``, ``num_classes``,
+    ``input_size``, ``spec`` (with ``num_classes`` named classes)."""
+    missing = [
+        k for k in ("model", "model_name", "num_classes", "input_size", "spec") if k not in data
+    ]
+    if missing:
+        raise DetservoError(
+            f"checkpoint lacks {', '.join(missing)} (a detservo checkpoint has model, "
+            "model_name, num_classes, input_size and spec)",
+            where=where,
+        )
+    model = data["model"]
+    if not (
+        isinstance(model, dict)
+        and model
+        and all(isinstance(v, torch.Tensor) for v in model.values())
+    ):
+        _bad_field("model", "a non-empty dict of tensors", where)
+    if not isinstance(data["model_name"], str) or not data["model_name"]:
+        _bad_field("model_name", "a torchvision model name", where)
+    for key in ("num_classes", "input_size"):
+        value = data[key]
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            _bad_field(key, f"an integer >= 1, not {value!r}"[:120], where)
+    spec = data["spec"]
+    classes = spec.get("classes") if isinstance(spec, dict) else None
+    if not (
+        isinstance(classes, list)
+        and all(isinstance(c, dict) and isinstance(c.get("name"), str) for c in classes)
+    ):
+        _bad_field("spec", "a dataset spec with a list of named classes", where)
+    if len(classes) != data["num_classes"]:
+        _bad_field(
+            "spec", f"{data['num_classes']} classes (num_classes), it has {len(classes)}", where
+        )
+    recipe = data.get("recipe")
+    if recipe is not None and not isinstance(recipe, dict):
+        _bad_field("recipe", "a dict (the resolved recipe) or absent", where)
+
+
+def check_resume_state(data: dict[str, Any], where: str | Path) -> None:
+    """Refuse (one line) a checkpoint without the training state a resumed run restores."""
+    missing = [k for k in RESUME_KEYS if k not in data]
+    if missing:
+        raise DetservoError(
+            f"checkpoint lacks {', '.join(missing)}: it holds weights, not the training state "
+            "a resumed run needs (detservo train writes it to weights/last.pt)",
+            where=where,
+        )
+    for key in ("optimizer", "rng", "recipe"):
+        if not isinstance(data[key], dict):
+            _bad_field(key, "a dict (the optimiser state, random states, resolved recipe)", where)
+    for key in ("epoch", "step", "stale"):
+        value = data[key]
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            _bad_field(key, f"an integer >= 0, not {value!r}"[:120], where)
+    if not isinstance(data["history"], list):
+        _bad_field("history", "a list of epoch rows", where)
+
+
+def _bad_field(key: str, what: str, where) -> None:
+    raise DetservoError(f"checkpoint field {key} must be {what}", where=where)
+
+
+def _first_line(exc: BaseException) -> str:
+    """The first sentence of an exception's message (else its type name), at most 160 characters."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    return lines[0].split(". ")[0][:160] if lines else type(exc).__name__
+
+
+def _unpickling_detail(exc: BaseException) -> str:
+    """The informative line of torch's weights-only refusal, without its boilerplate."""
+    boiler = ("Weights only load failed", "Please file an issue", "Check the documentation")
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    lines = [line for line in lines if not line.startswith(boiler)]
+    text = " ".join(lines).replace("WeightsUnpickler error:", "").strip()
+    return (text or type(exc).__name__)[:160]
 
 
 def model_state(checkpoint: dict[str, Any]) -> dict[str, torch.Tensor]:
