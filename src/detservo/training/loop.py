@@ -463,7 +463,7 @@ class Trainer:
                 "run the same command without --resume to start it over",
                 where=self.last_path,
             )
-        checkpoint = load_checkpoint(self.last_path)
+        checkpoint = load_checkpoint(self.last_path, resume=True)
         if checkpoint.get("annotations_hash") != self.ann_hash and not force:
             raise DetservoError(
                 "the training annotations differ from the ones this run started with "
