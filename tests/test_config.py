@@ -3,7 +3,7 @@ from typing import Literal
 
 import pytest
 
-from detservo.config import from_dict, load_config, to_dict
+from detservo.config import from_dict, load_config, parse_json, parse_yaml, read_yaml, to_dict
 from detservo.errors import ConfigError
 
 
@@ -63,3 +63,59 @@ def test_yaml_syntax_error_names_line(tmp_path):
     with pytest.raises(ConfigError) as info:
         load_config(Outer, path)
     assert f"{path}:" in str(info.value)
+
+
+def alias_bomb(levels: int = 9) -> str:
+    """About 500 bytes whose aliases expand to 9**levels values ("billion laughs")."""
+    lines = ["l0: &l0 [x, x, x, x, x, x, x, x, x]"]
+    lines += [f"l{i}: &l{i} [{', '.join([f'*l{i - 1}'] * 9)}]" for i in range(1, levels)]
+    return "\n".join(lines) + "\n"
+
+
+def test_alias_bomb_is_refused_at_once(tmp_path):
+    import time
+
+    path = tmp_path / "bomb.yaml"
+    path.write_text(alias_bomb())
+    start = time.perf_counter()
+    with pytest.raises(ConfigError) as info:
+        read_yaml(path)
+    assert time.perf_counter() - start < 1
+    # l4 is the first value whose expansion (9**5 values) is over the limit
+    assert str(info.value) == (
+        f"{path}:5: invalid YAML: aliases repeat more than 10,000 values (an alias bomb?)"
+    )
+
+
+def test_ordinary_aliases_still_work():
+    text = "base: &base {rate: 1, mode: b}\ninner: *base\nother:\n  <<: *base\n  rate: 2\n"
+    assert parse_yaml(text) == {
+        "base": {"rate": 1, "mode": "b"},
+        "inner": {"rate": 1, "mode": "b"},
+        "other": {"rate": 2, "mode": "b"},
+    }
+    assert parse_yaml(alias_bomb(levels=4))["l3"][0][0][0] == ["x"] * 9  # 9**4 values: allowed
+
+
+@pytest.mark.parametrize(
+    ("text", "problem"),
+    [
+        (
+            "a: &a [1, *a]\n",
+            "f.yaml:1: invalid YAML: recursive alias (a value that contains itself)",
+        ),
+        ("[" * 100_000, "f.yaml:1: invalid YAML: nested deeper than 100 levels"),
+        ("- " * 100_000 + "x\n", "f.yaml:1: invalid YAML: nested deeper than 100 levels"),
+    ],
+)
+def test_recursive_and_deep_yaml_is_one_line(text, problem):
+    with pytest.raises(ConfigError) as info:
+        parse_yaml(text, "f.yaml")
+    assert str(info.value) == problem
+
+
+def test_deep_json_is_one_line():
+    with pytest.raises(ConfigError) as info:
+        parse_json("[" * 100_000, "f.json")
+    assert str(info.value) == "f.json: invalid JSON: nested too deeply"
+    assert parse_json('{"a": [1, 2]}') == {"a": [1, 2]}

@@ -8,11 +8,19 @@ wrong type. Nothing falls back silently to a default.
 Supported field types: ``bool``, ``int``, ``float`` (ints accepted), ``str``,
 ``pathlib.Path``, ``Literal[...]``, ``X | None``, ``list[T]``, ``tuple[T, ...]``,
 fixed ``tuple[A, B]``, ``dict[str, T]`` and nested dataclasses.
+
+Every YAML file detservo reads is parsed by :func:`parse_yaml` (:func:`read_yaml`
+for a path) through :class:`SafeLoader`: ``yaml.SafeLoader`` that refuses recursive
+aliases, aliases that repeat more than ``MAX_ALIAS_VALUES`` values (so a kilobyte
+"billion laughs" file cannot take minutes and gigabytes) and nesting deeper than
+``MAX_NESTING``. :func:`parse_json` parses JSON with the same one-line errors, a
+document nested too deeply for the parser included.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import types
 import typing
 from collections.abc import Mapping
@@ -25,23 +33,132 @@ from detservo.errors import ConfigError
 
 C = TypeVar("C")
 
+MAX_ALIAS_VALUES = 10_000
+"""How many values YAML aliases (``*name``) may repeat in one document, in all."""
+
+MAX_NESTING = 100
+"""How deep YAML collections may nest (detservo's files nest a handful of levels)."""
+
+
+class SafeLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that bounds what aliases expand to and how deep values nest.
+
+    After a document is composed (aliases are then references to shared nodes,
+    nothing is copied yet), the size of the document with every alias expanded is
+    counted in linear time. A recursive alias, aliases that would repeat more than
+    ``MAX_ALIAS_VALUES`` values, or collections nested deeper than ``MAX_NESTING``
+    raise a ``yaml.YAMLError`` naming the line. (The depth check also keeps
+    PyYAML's scanner, which is quadratic in the flow nesting depth, fast.)
+    """
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._depth = 0
+
+    def fetch_flow_collection_start(self, TokenClass):
+        if self.flow_level >= MAX_NESTING:
+            raise yaml.scanner.ScannerError(
+                None, None, f"nested deeper than {MAX_NESTING} levels", self.get_mark()
+            )
+        super().fetch_flow_collection_start(TokenClass)
+
+    def compose_node(self, parent, index):
+        self._depth += 1
+        try:
+            if self._depth > MAX_NESTING:
+                raise yaml.composer.ComposerError(
+                    None,
+                    None,
+                    f"nested deeper than {MAX_NESTING} levels",
+                    self.peek_event().start_mark,
+                )
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def compose_document(self):
+        node = super().compose_document()
+        if node is not None:
+            _check_aliases(node)
+        return node
+
+
+def _children(node: yaml.Node) -> list[yaml.Node]:
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    if isinstance(node, yaml.MappingNode):
+        return [n for pair in node.value for n in pair]
+    return []
+
+
+def _check_aliases(root: yaml.Node) -> None:
+    """Raise ComposerError for a cycle or an alias expansion over MAX_ALIAS_VALUES."""
+    expanded: dict[int, int] = {}  # id(node) -> values in its subtree, aliases expanded
+    open_nodes: set[int] = set()
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    distinct = 0
+    while stack:
+        node, finished = stack.pop()
+        if finished:
+            open_nodes.discard(id(node))
+            expanded[id(node)] = 1 + sum(expanded[id(c)] for c in _children(node))
+            if expanded[id(node)] - distinct > MAX_ALIAS_VALUES:
+                raise yaml.composer.ComposerError(
+                    None,
+                    None,
+                    f"aliases repeat more than {MAX_ALIAS_VALUES:,} values (an alias bomb?)",
+                    node.start_mark,
+                )
+            continue
+        if id(node) in expanded:
+            continue
+        distinct += 1
+        open_nodes.add(id(node))
+        stack.append((node, True))
+        for child in _children(node):
+            if id(child) in open_nodes:
+                raise yaml.composer.ComposerError(
+                    None, None, "recursive alias (a value that contains itself)", child.start_mark
+                )
+            if id(child) not in expanded:
+                stack.append((child, False))
+
+
+def parse_yaml(text: str, where: str | Path = "<yaml>") -> Any:
+    """Parse YAML text with :class:`SafeLoader`; any problem becomes a one-line ConfigError."""
+    try:
+        return yaml.load(text, Loader=SafeLoader)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f"{where}:{mark.line + 1}" if mark is not None else str(where)
+        problem = getattr(exc, "problem", None) or "invalid YAML"
+        raise ConfigError(f"invalid YAML: {problem}", where=line) from None
+    except RecursionError:  # a parser limit not covered by SafeLoader's own depth check
+        raise ConfigError("invalid YAML: nested too deeply", where=where) from None
+
+
+def parse_json(text: str, where: str | Path = "<json>") -> Any:
+    """Parse JSON text; a syntax error or too deep a nesting becomes a one-line ConfigError."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"invalid JSON at line {exc.lineno}: {exc.msg}", where=where) from None
+    except RecursionError:
+        raise ConfigError("invalid JSON: nested too deeply", where=where) from None
+
 
 def read_yaml(path: str | Path) -> Any:
-    """Parse a YAML file; a missing file or a syntax error becomes a one-line ConfigError."""
+    """Parse a YAML file (see :func:`parse_yaml`); a missing or non-UTF-8 file is a ConfigError."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ConfigError("file not found", where=path) from None
+    except IsADirectoryError:
+        raise ConfigError("is a directory, not a file", where=path) from None
     except UnicodeDecodeError:
         raise ConfigError("not UTF-8 text", where=path) from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f"{path}:{mark.line + 1}" if mark is not None else str(path)
-        problem = getattr(exc, "problem", None) or "invalid YAML"
-        raise ConfigError(f"invalid YAML: {problem}", where=line) from None
+    return parse_yaml(text, path)
 
 
 def load_config(cls: type[C], source: str | Path | Mapping[str, Any]) -> C:
