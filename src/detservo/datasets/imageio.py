@@ -5,16 +5,32 @@ Every image in detservo is read through :func:`read_rgb`, which
 1. reads the pixel size from the file header (PNG, JPEG, BMP, WebP) and refuses an
    image larger than ``max_pixels`` before anything is decoded (a 30000 x 30000
    header is refused without allocating 2.7 GB);
-2. refuses truncated files (a JPEG without its end-of-image marker, a PNG without
-   its IEND chunk), which OpenCV would otherwise decode into a grey-filled image;
-3. decodes with OpenCV and converts to 3-channel 8-bit RGB: grayscale is repeated
+2. refuses truncated files: a JPEG without an end-of-image marker, a PNG whose
+   chunks stop before its IEND chunk. Bytes after the end (after JPEG's ``FF D9``,
+   after PNG's IEND) are ignored, as decoders ignore them;
+3. refuses corrupt data the decoder notices. OpenCV's libjpeg decodes a JPEG whose
+   entropy-coded data is cut short (say, cut in half and ``FF D9`` appended) into
+   an image with a flat grey bottom, and says so only as a warning it prints on
+   stderr ("Corrupt JPEG data: premature end of data segment", "Premature end of
+   JPEG file"). JPEGs are therefore decoded with file descriptor 2 redirected to a
+   temporary file (:func:`imdecode_with_messages`); those warnings make the image an
+   error, anything else there is passed on to stderr. (Pillow does not notice the
+   case above, and is not a dependency of the robot install.) libpng refuses a
+   truncated PNG or a bad CRC itself; its message is added to the error;
+4. decodes with OpenCV and converts to 3-channel 8-bit RGB: grayscale is repeated
    over the channels, alpha is dropped, 16-bit samples are scaled by 255/65535.
    What was converted is returned so reports can say it.
 """
 
 from __future__ import annotations
 
+import contextlib
+import os
+import re
 import struct
+import sys
+import tempfile
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -103,12 +119,100 @@ def _webp_size(data: bytes, path: str | Path) -> tuple[int, int]:
 
 
 def _check_complete(fmt: str, data: bytes, path: str | Path) -> None:
-    if fmt == "jpeg":
-        tail = data.rstrip(b"\x00\r\n\t ")
-        if not tail.endswith(b"\xff\xd9"):
-            raise DetservoError("truncated JPEG (no end-of-image marker)", where=path)
-    elif fmt == "png" and b"IEND" not in data[-32:]:
-        raise DetservoError("truncated PNG (no IEND chunk)", where=path)
+    if fmt == "jpeg" and b"\xff\xd9" not in data:
+        raise DetservoError("truncated JPEG (no end-of-image marker)", where=path)
+    if fmt == "png" and not _png_complete(data):
+        raise DetservoError("truncated PNG (its chunks end before the IEND chunk)", where=path)
+
+
+def _png_complete(data: bytes) -> bool:
+    """True when the chunks after the signature reach an IEND chunk within ``data``."""
+    i, n = 8, len(data)
+    while i + 12 <= n:
+        (length,) = struct.unpack(">I", data[i : i + 4])
+        kind = data[i + 4 : i + 8]
+        i += 12 + length  # length, type, data, CRC
+        if i > n:
+            return False
+        if kind == b"IEND":
+            return True
+    return False
+
+
+# libjpeg warnings that mean the pixels are not what was encoded. Not among them:
+# "extraneous bytes before marker 0xd9" (junk after the last scan, which was whole)
+# and a bad ICC marker (metadata only).
+_JPEG_CORRUPT = re.compile(
+    rb"^(?:Corrupt JPEG data: (?!bad ICC marker|\d+ extraneous bytes before marker 0xd9)"
+    rb".*|Premature end of JPEG file|Inconsistent progression sequence.*)$",
+    re.MULTILINE,
+)
+_LIBPNG_ERROR = re.compile(rb"^libpng error: .*$", re.MULTILINE)
+
+_capture_lock = threading.Lock()
+_capture_file = None  # a temporary file, opened on first use, one per process
+
+
+def _reset_after_fork() -> None:
+    global _capture_lock, _capture_file
+    _capture_lock = threading.Lock()
+    _capture_file = None
+
+
+if hasattr(os, "register_at_fork"):  # a forked data loader worker gets its own lock and file
+    os.register_at_fork(after_in_child=_reset_after_fork)
+
+
+def imdecode_with_messages(data: bytes) -> tuple[np.ndarray | None, bytes]:
+    """``cv2.imdecode(data, IMREAD_UNCHANGED)`` and what the decoder printed on stderr.
+
+    libjpeg and libpng print their warnings and errors to file descriptor 2, so fd 2
+    is pointed at a temporary file for the call. fd 2 is shared by the process: the
+    calls are serialised by a lock, and whatever else was written to fd 2 meanwhile
+    (by other threads) is written on to the real stderr afterwards. Where fd 2 cannot
+    be duplicated the image is decoded without capturing and the messages are empty.
+    """
+    global _capture_file
+    array = np.frombuffer(data, np.uint8)
+    with _capture_lock:
+        with contextlib.suppress(AttributeError, OSError, ValueError):  # no or closed stderr
+            sys.stderr.flush()
+        try:
+            saved = os.dup(2)
+        except OSError:
+            return cv2.imdecode(array, cv2.IMREAD_UNCHANGED), b""
+        captured = b""
+        try:
+            if _capture_file is None:
+                _capture_file = tempfile.TemporaryFile()  # noqa: SIM115 (kept for the process)
+            _capture_file.seek(0)
+            _capture_file.truncate()
+            os.dup2(_capture_file.fileno(), 2)
+            try:
+                raw = cv2.imdecode(array, cv2.IMREAD_UNCHANGED)
+            finally:
+                os.dup2(saved, 2)
+            _capture_file.seek(0)
+            captured = _capture_file.read()
+        finally:
+            os.close(saved)
+    messages = b"".join(m.group(0) + b"\n" for m in _decoder_lines(captured))
+    rest = _JPEG_CORRUPT.sub(b"", _LIBPNG_ERROR.sub(b"", captured)).replace(b"\n\n", b"\n")
+    if rest.strip():
+        _write_stderr(rest)
+    return raw, messages
+
+
+def _decoder_lines(captured: bytes) -> list[re.Match]:
+    return [*_JPEG_CORRUPT.finditer(captured), *_LIBPNG_ERROR.finditer(captured)]
+
+
+def _write_stderr(data: bytes) -> None:
+    try:
+        while data:
+            data = data[os.write(2, data) :]
+    except OSError:
+        pass
 
 
 def decode_rgb(
@@ -125,9 +229,24 @@ def decode_rgb(
             where=path,
         )
     _check_complete(fmt, data, path)
-    raw = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if fmt == "jpeg":
+        raw, messages = imdecode_with_messages(data)
+        corrupt = _JPEG_CORRUPT.search(messages)
+        if corrupt:
+            said = corrupt.group(0).decode("ascii", "replace")
+            kind = "truncated" if said.startswith("Premature end") else "corrupt"
+            raise DetservoError(f"{kind} JPEG (the decoder reports: {said})", where=path)
+    else:
+        raw = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+        messages = b""
+        if raw is None:  # decode again to learn why (libpng says it on stderr)
+            raw, messages = imdecode_with_messages(data)
     if raw is None:
-        raise DetservoError(f"corrupt {fmt.upper()} (OpenCV cannot decode it)", where=path)
+        said = messages.decode("ascii", "replace").strip().replace("\n", "; ")
+        raise DetservoError(
+            f"corrupt {fmt.upper()} (OpenCV cannot decode it{': ' + said if said else ''})",
+            where=path,
+        )
     conversions: list[str] = []
     if raw.dtype == np.uint16:
         raw = (raw.astype(np.uint32) * 255 + 32767) // 65535
@@ -166,6 +285,8 @@ def read_bytes(path: str | Path) -> bytes:
         raise DetservoError("is a directory, not an image file", where=path) from None
     except OSError as exc:
         raise DetservoError(f"cannot read image: {exc.strerror}", where=path) from None
+    except ValueError:  # a NUL byte in the path
+        raise DetservoError("not a valid path", where=repr(str(path))) from None
 
 
 def read_rgb(path: str | Path, max_pixels: int = MAX_PIXELS) -> np.ndarray:
