@@ -287,3 +287,45 @@ def test_slightly_overshooting_box_is_clipped_with_warning(toy_darknet, tmp_path
 def test_output_not_clobbered(canonical, toy_darknet, cli):
     r = cli("data", "import", toy_darknet, "-f", "darknet", "-o", canonical)
     assert r.code == 1 and "output exists" in r.err
+
+
+def test_jpeg_cut_short_with_end_marker_is_refused(toy_darknet, tmp_path, cli):
+    img = first_image(toy_darknet)
+    data = img.read_bytes()
+    img.write_bytes(data[: len(data) // 2] + b"\xff\xd9")
+    refuse(cli, toy_darknet, tmp_path, img.name, "corrupt JPEG", "premature end of data segment")
+
+
+def test_jpeg_with_bytes_after_the_end_marker_is_imported(toy_darknet, tmp_path, cli):
+    img = first_image(toy_darknet)
+    img.write_bytes(img.read_bytes() + b"\x00metadata a camera appended\n" * 4)
+    r = cli("data", "import", toy_darknet, "-f", "darknet", "-o", tmp_path / "ds")
+    assert r.code == 0, r.err
+    assert load(tmp_path / "ds").num_images() == 12
+
+
+def test_class_name_listed_twice(toy_darknet, tmp_path, cli):
+    names = toy_darknet.parent / "obj.names"
+    names.write_text("disc\nblock\ndisc\n")
+    r = refuse(cli, toy_darknet, tmp_path)
+    assert r.error_lines == [f"error: {names}:3: class name 'disc' is listed twice (lines 1 and 3)"]
+
+
+def tree(root: Path) -> dict[str, bytes]:
+    return {p.relative_to(root).as_posix(): p.read_bytes() for p in root.rglob("*") if p.is_file()}
+
+
+def test_darknet_export_import_is_a_fixed_point(canonical, tmp_path, cli):
+    names = [r["file_name"] for s in load(canonical).splits.values() for r in s.images]
+    for k in (1, 2):
+        assert (
+            cli("data", "export", canonical, "-f", "darknet", "-o", tmp_path / f"dk{k}").code == 0
+        )
+        canonical = tmp_path / f"ds{k}"
+        r = cli(
+            "data", "import", tmp_path / f"dk{k}" / "obj.data", "-f", "darknet", "-o", canonical
+        )
+        assert r.code == 0, r.err
+        assert [r["file_name"] for s in load(canonical).splits.values() for r in s.images] == names
+    first, second = tree(tmp_path / "dk1"), tree(tmp_path / "dk2")
+    assert first == second and all(p.count("obj/") == 1 for p in first if p.endswith(".jpg"))

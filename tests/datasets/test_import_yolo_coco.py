@@ -183,3 +183,187 @@ def test_coco_two_files_become_splits(tmp_path, cli):
     ds = load(tmp_path / "ds")
     assert {k: len(v) for k, v in ds.splits.items()} == {"train": 2, "val": 2}
     shutil.rmtree(tmp_path / "ds")
+
+
+def refuse(cli, src, fmt, out, *extra) -> list[str]:
+    """The import fails with exit code 1, writes nothing, and prints no traceback."""
+    r = cli("data", "import", src, "-f", fmt, "-o", out, *extra)
+    assert r.code == 1, r.err
+    assert not out.exists() and not list(out.parent.glob(f".{out.name}.tmp-*"))
+    assert "Traceback" not in r.err
+    return r.error_lines
+
+
+@pytest.mark.parametrize(
+    ("edit", "problem"),
+    [
+        (lambda d: d.update(nc="three"), "nc must be an integer, got 'three'"),
+        (lambda d: d.update(nc=True), "nc must be an integer, got True"),
+        (lambda d: d.update(path=["a", "b"]), "'path' must be a folder (a string), got ['a', 'b']"),
+        (lambda d: d.update(val={"x": 1}), "'val' must be a path or a list of paths, got {'x': 1}"),
+        (lambda d: d.update(names=["a", "a"]), "class name 'a' is given twice (classes 0 and 1)"),
+        (
+            lambda d: d.update(names={0: "a", 1: "a"}),
+            "class name 'a' is given twice (classes 0 and 1)",
+        ),
+        (lambda d: d.update(names={0: "a", 1: [2]}), "'names' entry 1: [2] is not a name"),
+        (lambda d: d.update(names=["a", " b"]), "class name ' b' (class 1) is empty"),
+    ],
+)
+def test_yolo_malformed_data_yaml(tmp_path, cli, edit, problem):
+    import yaml
+
+    src = make_yolo(tmp_path / "y", ["a", "b"])
+    data = yaml.safe_load(src.read_text())
+    edit(data)
+    src.write_text(yaml.safe_dump(data))
+    lines = refuse(cli, src, "yolo", tmp_path / "ds")
+    assert lines[0].startswith(f"error: {src}: {problem}"), lines
+
+
+def test_yolo_data_yaml_nested_too_deeply(tmp_path, cli):
+    src = make_yolo(tmp_path / "y", ["a", "b"])
+    src.write_text("[" * 100_000)
+    lines = refuse(cli, src, "yolo", tmp_path / "ds")
+    assert lines == [f"error: {src}:1: invalid YAML: nested deeper than 100 levels"]
+
+
+def tree(root: Path) -> dict[str, bytes]:
+    return {p.relative_to(root).as_posix(): p.read_bytes() for p in root.rglob("*") if p.is_file()}
+
+
+def test_yolo_export_import_is_a_fixed_point(tmp_path, cli):
+    src = make_yolo(tmp_path / "y", ["a", "b"])
+    assert cli("data", "import", src, "-f", "yolo", "-o", tmp_path / "ds0").code == 0
+    names = {
+        s: [r["file_name"] for r in v.images] for s, v in load(tmp_path / "ds0").splits.items()
+    }
+    assert names == {
+        "train": [f"train/train{i}.png" for i in range(3)],
+        "val": ["val/val0.png", "val/val1.png"],
+    }
+    for k in (1, 2):
+        assert (
+            cli(
+                "data", "export", tmp_path / f"ds{k - 1}", "-f", "yolo", "-o", tmp_path / f"y{k}"
+            ).code
+            == 0
+        )
+        r = cli("data", "import", tmp_path / f"y{k}", "-f", "yolo", "-o", tmp_path / f"ds{k}")
+        assert r.code == 0, r.err
+        again = load(tmp_path / f"ds{k}")
+        assert {s: [r["file_name"] for r in v.images] for s, v in again.splits.items()} == names
+    first, second = tree(tmp_path / "y1"), tree(tmp_path / "y2")
+    assert first == second
+    assert sorted(p for p in first if p.startswith("images/")) == [
+        *(f"images/train/train{i}.png" for i in range(3)),
+        "images/val/val0.png",
+        "images/val/val1.png",
+    ]
+
+
+def import_coco(cli, src: Path, out: Path, *extra):
+    return cli(
+        "data", "import", src, "-f", "coco", "--images", src.parent / "imgs", "-o", out, *extra
+    )
+
+
+@pytest.mark.parametrize(
+    ("edit", "record", "problem"),
+    [
+        (
+            lambda d: d["categories"].append({"id": 9, "name": "cat"}),
+            "categories[2]",
+            "category name 'cat' is already used by id 3",
+        ),
+        (
+            lambda d: d["categories"][1].update(id=[7]),
+            "categories[1]",
+            "category needs an integer 'id' and a string 'name', got {'id': [7], 'name': 'dog'}",
+        ),
+        (
+            lambda d: d["categories"][1].update(id=True),
+            "categories[1]",
+            "category needs an integer 'id' and a string 'name', got {'id': True, 'name': 'dog'}",
+        ),
+        (
+            lambda d: d["images"][1].update(id=[101]),
+            "images[1]",
+            "image record needs an integer 'id', got [101]",
+        ),
+        (
+            lambda d: d["images"][1].update(id=True),
+            "images[1]",
+            "image record needs an integer 'id', got True",
+        ),
+        (
+            lambda d: d["annotations"][1].update(id=[2]),
+            "annotations[1]",
+            "annotation needs an integer 'id', got [2]",
+        ),
+        (
+            lambda d: d["annotations"][1].update(image_id=[101]),
+            "annotations[1] (id 2)",
+            "image_id [101] is not an integer",
+        ),
+    ],
+)
+def test_coco_malformed_structure_refuses_the_file(tmp_path, cli, edit, record, problem):
+    src = make_coco(tmp_path / "c")
+    edit_coco(src, edit)
+    lines = refuse(cli, src, "coco", tmp_path / "ds", "--images", tmp_path / "c" / "imgs")
+    assert lines == [f"error: {src}: {record}: {problem}"]
+
+
+@pytest.mark.parametrize(
+    ("edit", "problem"),
+    [
+        (lambda d: d["annotations"][1].update(iscrowd="yes"), "iscrowd must be 0 or 1, got 'yes'"),
+        (lambda d: d["annotations"][1].update(iscrowd=True), "iscrowd must be 0 or 1, got True"),
+        (
+            lambda d: d["annotations"][1].update(bbox=[True, 5, 20, 30]),
+            "bbox must be 4 numbers [x, y, w, h], got [True, 5, 20, 30]",
+        ),
+        (
+            lambda d: d["annotations"][1].update(category_id=True),
+            "category_id True is not an integer",
+        ),
+        (
+            lambda d: d["annotations"][1].update(category_id=[7]),
+            "category_id [7] is not an integer",
+        ),
+        (lambda d: d["images"][1].update(width="70"), "width '70': not a positive integer"),
+    ],
+)
+def test_coco_bad_field_refuses_the_record(tmp_path, cli, edit, problem):
+    src = make_coco(tmp_path / "c")
+    edit_coco(src, edit)
+    lines = refuse(cli, src, "coco", tmp_path / "ds", "--images", tmp_path / "c" / "imgs")
+    record = "images[1] (id 101)" if "width" in problem else "annotations[1] (id 2)"
+    assert lines[0] == f"error: {src}: {record}: {problem}"
+    assert lines[1].startswith(f"error: {src}: import refused: 1 error(s) in 1 of 4 records")
+
+
+def test_coco_file_nested_too_deeply(tmp_path, cli):
+    src = make_coco(tmp_path / "c")
+    src.write_text("[" * 100_000)
+    lines = refuse(cli, src, "coco", tmp_path / "ds", "--images", tmp_path / "c" / "imgs")
+    assert lines == [f"error: {src}: invalid JSON: nested too deeply"]
+
+
+def test_coco_image_linked_out_of_the_image_root_is_refused(tmp_path, cli):
+    src = make_coco(tmp_path / "c")
+    imgs = tmp_path / "c" / "imgs"
+    outside = tmp_path / "secret.jpg"
+    (imgs / "2.jpg").rename(outside)
+    (imgs / "2.jpg").symlink_to(outside)
+    lines = refuse(cli, src, "coco", tmp_path / "ds", "--images", imgs)
+    assert lines[0] == (
+        f"error: {src}: images[2] (id 102): file_name '2.jpg' is a link to {outside}, "
+        f"outside the image root {imgs}"
+    )
+    # a link that stays inside the root is followed
+    (imgs / "2.jpg").unlink()
+    shutil.copyfile(outside, imgs / "real.jpg")
+    (imgs / "2.jpg").symlink_to(imgs / "real.jpg")
+    assert import_coco(cli, src, tmp_path / "ok").code == 0

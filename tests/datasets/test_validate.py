@@ -105,3 +105,142 @@ def test_classes_without_physical_size_get_a_note(canonical, tmp_path):
     assert report.ok and report.counts("note")["no-size"] == 1
     note = next(f for f in report.findings if f.kind == "no-size")
     assert spec["classes"][0]["name"] in note.message
+
+
+@pytest.mark.parametrize(
+    ("edit", "record", "problem"),
+    [
+        (lambda d: d["images"][0].pop("id"), "images[0]", "record has no 'id'"),
+        (lambda d: d["images"][0].update(id=[1]), "images[0]", "'id' must be an integer, got [1]"),
+        (
+            lambda d: d["images"][0].update(id=True),
+            "images[0]",
+            "'id' must be an integer, got True",
+        ),
+        (
+            lambda d: d["annotations"][0].pop("image_id"),
+            "annotations[0]",
+            "record has no 'image_id'",
+        ),
+        (
+            lambda d: d["annotations"][1].update(id=[2]),
+            "annotations[1]",
+            "'id' must be an integer, got [2]",
+        ),
+        (
+            lambda d: d["images"].__setitem__(1, 7),
+            "images[1]",
+            "record must be an object, got int 7",
+        ),
+        (
+            lambda d: d["annotations"].__setitem__(0, "x"),
+            "annotations[0]",
+            "record must be an object, got str 'x'",
+        ),
+    ],
+)
+def test_unindexable_records_are_one_line(canonical, cli, edit, record, problem):
+    corrupt(canonical, "train", edit)
+    r = cli("data", "validate", canonical)
+    assert r.code == 1 and "Traceback" not in r.err
+    assert r.error_lines == [
+        f"error: {canonical / 'annotations' / 'train.json'}: {record}: {problem}"
+    ]
+
+
+@pytest.mark.parametrize(
+    ("text", "problem"),
+    [
+        ("[]", "expected a JSON object (COCO instances), got a list"),
+        ("[" * 100_000, "invalid JSON: nested too deeply"),
+    ],
+)
+def test_annotation_file_that_is_no_coco_object(canonical, cli, text, problem):
+    path = canonical / "annotations" / "train.json"
+    path.write_text(text)
+    r = cli("data", "validate", canonical)
+    assert r.code == 1 and r.error_lines == [f"error: {path}: {problem}"]
+
+
+@pytest.mark.parametrize(
+    ("edit", "kind", "message"),
+    [
+        (
+            lambda d: d["images"][0].update(width="640"),
+            "bad-field",
+            "width '640': not a positive integer",
+        ),
+        (
+            lambda d: d["images"][0].update(height=0),
+            "bad-field",
+            "height 0: not a positive integer",
+        ),
+        (
+            lambda d: d["annotations"][0].update(iscrowd="yes"),
+            "bad-field",
+            "iscrowd must be 0 or 1, got 'yes'",
+        ),
+        (
+            lambda d: d["annotations"][0].update(bbox=[True, 10, 20, 20]),
+            "bad-box",
+            "bbox must be 4 numbers, got [True, 10, 20, 20]",
+        ),
+        (
+            lambda d: d["annotations"][0].update(category_id=True),
+            "unknown-class",
+            "category_id True is not an integer (0..2)",
+        ),
+        (lambda d: d["annotations"][0].update(area=True), "missing-field", "no numeric 'area'"),
+    ],
+)
+def test_bad_field_types_are_errors(canonical, edit, kind, message):
+    corrupt(canonical, "train", edit)
+    report = validate(canonical)
+    assert [(f.kind, f.message) for f in report.errors] == [(kind, message)]
+    assert report.errors[0].where.startswith("annotations/train.json: ")
+
+
+def test_image_linked_out_of_the_dataset(canonical, tmp_path):
+    rec = json.loads((canonical / "annotations" / "train.json").read_text())["images"][0]
+    image = canonical / "images" / rec["file_name"]
+    outside = tmp_path / "elsewhere.jpg"
+    image.rename(outside)
+    image.symlink_to(outside)
+    report = validate(canonical)
+    assert [(f.kind, f.message) for f in report.errors] == [
+        (
+            "unsafe-path",
+            f"images/{rec['file_name']} is a link to {outside}, outside the dataset's images/ folder",
+        )
+    ]
+
+
+def test_jpeg_cut_short_with_end_marker_is_an_error(canonical, cli):
+    rec = json.loads((canonical / "annotations" / "train.json").read_text())["images"][0]
+    image = canonical / "images" / rec["file_name"]
+    data = image.read_bytes()
+    image.write_bytes(data[: len(data) // 2] + b"\xff\xd9")
+    r = cli("data", "validate", canonical)
+    assert r.code == 1
+    assert r.error_lines[0] == (
+        f"error: annotations/train.json: images[0] (id {rec['id']}): images/{rec['file_name']}: "
+        "corrupt JPEG (the decoder reports: Corrupt JPEG data: premature end of data segment)"
+    )
+
+
+def test_alias_bomb_in_dataset_yaml_is_refused_at_once(canonical, cli):
+    import time
+
+    spec = canonical / "dataset.yaml"
+    levels = ["  l0: &l0 [x, x, x, x, x, x, x, x, x]"]
+    levels += [f"  l{i}: &l{i} [{', '.join([f'*l{i - 1}'] * 9)}]" for i in range(1, 9)]
+    text = spec.read_text().replace("provenance:\n", "provenance:\n" + "\n".join(levels) + "\n")
+    spec.write_text(text)
+    assert len(text) < 1500
+    start = time.perf_counter()
+    r = cli("data", "validate", canonical)
+    assert time.perf_counter() - start < 5
+    line = next(i for i, t in enumerate(text.splitlines(), 1) if t.startswith("  l4:"))
+    assert r.code == 1 and r.error_lines == [
+        f"error: {spec}:{line}: invalid YAML: aliases repeat more than 10,000 values (an alias bomb?)"
+    ]

@@ -34,8 +34,11 @@ from typing import Any
 import numpy as np
 
 from detservo.atomic import atomic_dir
+from detservo.config import parse_json
 from detservo.datasets.boxes import area, as_boxes, xywh_to_xyxy, xyxy_to_xywh
+from detservo.datasets.checks import check_coco_structure
 from detservo.datasets.imageio import read_rgb
+from detservo.datasets.source import read_text
 from detservo.datasets.spec import DatasetSpec
 from detservo.errors import DetservoError
 
@@ -171,13 +174,8 @@ def load(root: str | os.PathLike) -> Dataset:
     files.sort(key=lambda p: _split_key(p.stem))
     splits = {}
     for path in files:
-        try:
-            coco = json.loads(path.read_text(encoding="utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise DetservoError(f"invalid JSON: {exc}", where=path) from None
-        for key in ("images", "annotations", "categories"):
-            if not isinstance(coco.get(key), list):
-                raise DetservoError(f"COCO file has no '{key}' list", where=path)
+        coco = parse_json(read_text(path, "annotation file"), path)
+        check_coco_structure(coco, path)
         splits[path.stem] = Split(path.stem, root, coco)
     return Dataset(root, spec, splits)
 

@@ -1,10 +1,11 @@
-"""Checks shared by import and validate: one image file, one box.
+"""Checks shared by import and validate: one image file, one box, one COCO file's shape.
 
 Image check: the file exists, its header size is within the pixel limit, it is
 complete and decodes; its content hash (BLAKE2b-128 of the bytes) finds
 duplicates. Box check: finite numbers, positive width and height, inside the image
 up to ``CLIP_TOLERANCE_PX`` (a box that pokes out by less is clipped with a
-warning; by more, an error).
+warning; by more, an error). Structure check (:func:`check_coco_structure`): what a
+split's annotation file must hold before its records can be indexed at all.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -65,13 +66,19 @@ def parallel_map(
         yield from pool.map(fn, items)
 
 
+def is_number(value: object) -> bool:
+    """True for an int or a float; False for a bool (JSON's ``true`` is not a number)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def is_int(value: object) -> bool:
+    """True for an int that is not a bool (an id or a count as JSON or YAML gives it)."""
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
 def is_four_numbers(value: object) -> bool:
-    """True for a list of exactly 4 ints/floats (a bbox field as JSON gives it)."""
-    return (
-        isinstance(value, list)
-        and len(value) == 4
-        and all(isinstance(v, (int, float)) for v in value)
-    )
+    """True for a list of exactly 4 ints/floats, no bools (a bbox field as JSON gives it)."""
+    return isinstance(value, list) and len(value) == 4 and all(is_number(v) for v in value)
 
 
 @dataclass(frozen=True)
@@ -99,3 +106,50 @@ def check_box(xyxy: Iterable[float], width: int, height: int) -> BoxCheck:
     if box[2] - box[0] <= 0 or box[3] - box[1] <= 0:
         return BoxCheck(None, "box lies outside the image")
     return BoxCheck(box, None, over if over > FLOAT_SLACK_PX else 0.0)
+
+
+def link_outside(root: Path, rel: str, root_name: str) -> str | None:
+    """Why ``root / rel`` leaves ``root`` (a resolved folder) once symbolic links are
+    followed, as "is a link to X, outside <root_name>"; None when it stays inside."""
+    try:
+        target = (root / rel).resolve()
+    except (OSError, RuntimeError, ValueError) as exc:  # a link loop, a NUL byte
+        return f"cannot be resolved ({exc})"
+    if target.is_relative_to(root):
+        return None
+    return f"is a link to {target}, outside {root_name}"
+
+
+def check_coco_structure(data: Any, path: str | os.PathLike) -> None:
+    """Raise DetservoError unless ``data`` is a COCO object whose records can be indexed.
+
+    That is: an object with ``images``, ``annotations`` and ``categories`` lists (and
+    an object as ``info``, if there is one); every
+    image an object with an integer ``id``; every annotation an object with integer
+    ``id`` and ``image_id``; every category an object. The error names the record.
+    """
+    if not isinstance(data, dict):
+        raise DetservoError(
+            f"expected a JSON object (COCO instances), got a {type(data).__name__}", where=path
+        )
+    for key in ("images", "annotations", "categories"):
+        if not isinstance(data.get(key), list):
+            raise DetservoError(f"COCO file has no '{key}' list", where=path)
+    if not isinstance(data.get("info", {}), dict):
+        raise DetservoError(f"'info' must be an object, got {data['info']!r}"[:200], where=path)
+    required = {"images": ("id",), "annotations": ("id", "image_id"), "categories": ()}
+    for key, fields in required.items():
+        for k, record in enumerate(data[key]):
+            where = f"{path}: {key}[{k}]"
+            if not isinstance(record, dict):
+                raise DetservoError(
+                    f"record must be an object, got {type(record).__name__} {record!r}"[:200],
+                    where=where,
+                )
+            for name in fields:
+                if name not in record:
+                    raise DetservoError(f"record has no '{name}'", where=where)
+                if not is_int(record[name]):
+                    raise DetservoError(
+                        f"'{name}' must be an integer, got {record[name]!r}"[:200], where=where
+                    )

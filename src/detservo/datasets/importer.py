@@ -168,14 +168,17 @@ def import_dataset(
         )
     if not good:
         raise DatasetInvalid("no good records to import", report, where=source.path)
-    spec = DatasetSpec.from_names(
-        name or out.name,
-        source.names,
-        source=f"{fmt}:{source.path.resolve()}",
-        command=shlex.join(["detservo", *sys.argv[1:]]) if sys.argv else "",
-        created=datetime.now(UTC).isoformat(timespec="seconds"),
-        skipped_records=len(report.skipped),
-    )
+    try:
+        spec = DatasetSpec.from_names(
+            name or out.name,
+            source.names,
+            source=f"{fmt}:{source.path.resolve()}",
+            command=shlex.join(["detservo", *sys.argv[1:]]) if sys.argv else "",
+            created=datetime.now(UTC).isoformat(timespec="seconds"),
+            skipped_records=len(report.skipped),
+        )
+    except ValueError as exc:  # a class name DatasetSpec refuses
+        raise DetservoError(str(exc), where=source.path) from None
     with DatasetWriter(out, spec, overwrite=overwrite) as writer:
         for item, (info, boxes, labels, crowd) in track(
             list(zip(good, targets, strict=True)), "writing"

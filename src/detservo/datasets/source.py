@@ -50,17 +50,44 @@ class Source:
 
 
 def read_text(path: Path, what: str) -> str:
-    """A UTF-8 text file (BOM tolerated); missing or undecodable files raise DetservoError."""
+    """A UTF-8 text file (BOM tolerated); a file that is missing, unreadable, not UTF-8 or
+    holds a NUL byte (so paths read from it are valid paths) raises DetservoError."""
     try:
         data = path.read_bytes()
     except FileNotFoundError:
         raise DetservoError(f"{what} not found", where=path) from None
     except IsADirectoryError:
         raise DetservoError(f"{what} is a directory", where=path) from None
+    except OSError as exc:
+        raise DetservoError(f"{what} cannot be read: {exc.strerror}", where=path) from None
+    except ValueError:  # a NUL byte in the path
+        raise DetservoError(f"{what}: not a valid path", where=repr(str(path))) from None
     try:
-        return data.decode("utf-8-sig")
+        text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise DetservoError(f"{what} is not UTF-8 text (byte {exc.start})", where=path) from None
+    if "\0" in text:
+        raise DetservoError(f"{what} is not text (a NUL byte at {data.index(0)})", where=path)
+    return text
+
+
+def check_names(names: list[str], where: str | Path, what: str = "class name") -> None:
+    """Refuse an empty list, an empty, space-padded or unprintable name, or a name given twice."""
+    if not names:
+        raise DetservoError("no classes", where=where)
+    first: dict[str, int] = {}
+    for i, name in enumerate(names):
+        if not name or name != name.strip() or not name.isprintable():
+            raise DetservoError(
+                f"{what} {name!r} (class {i}) is empty, has surrounding spaces or a "
+                "control character",
+                where=where,
+            )
+        if name in first:
+            raise DetservoError(
+                f"{what} '{name}' is given twice (classes {first[name]} and {i})", where=where
+            )
+        first[name] = i
 
 
 def parse_label_file(path: Path, num_classes: int, item: SourceItem) -> None:

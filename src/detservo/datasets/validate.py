@@ -1,12 +1,16 @@
 """``detservo data validate``: check a canonical dataset end to end.
 
-Checks: every image decodes (with the size limit) and matches its record's
-width and height; every box is finite, has positive area and lies inside its
-image (up to the clip tolerance: a warning); class ids are known; image and
-annotation ids are unique across splits; annotations point at images of their
-split; no ``file_name`` escapes the dataset folder; no image appears twice (by
-path or by content hash); every split has the categories of ``dataset.yaml``;
-``area`` and ``iscrowd`` are set.
+Checks: every image decodes (with the size limit, and with the decoder's
+complaints about corrupt data) and matches its record's width and height, which
+are positive integers; every box is four numbers, finite, has positive area and
+lies inside its image (up to the clip tolerance: a warning); class ids are known
+integers; image and annotation ids are unique across splits; annotations point at
+images of their split; no ``file_name`` escapes the dataset's ``images/`` folder,
+also through a symbolic link; no image appears twice (by path or by content hash);
+every split has the categories of ``dataset.yaml``; ``area`` is a number and
+``iscrowd`` is 0 or 1. (JSON's ``true`` is not a number.) An annotation file whose
+records cannot be indexed (no integer ids, a record that is not an object) is
+refused by :func:`detservo.datasets.canonical.load` before any of this.
 """
 
 from __future__ import annotations
@@ -16,7 +20,15 @@ from pathlib import Path
 
 from detservo.datasets.boxes import xywh_to_xyxy
 from detservo.datasets.canonical import Dataset, categories, load, safe_relpath
-from detservo.datasets.checks import check_box, check_image, is_four_numbers, parallel_map
+from detservo.datasets.checks import (
+    check_box,
+    check_image,
+    is_four_numbers,
+    is_int,
+    is_number,
+    link_outside,
+    parallel_map,
+)
 from detservo.datasets.imageio import MAX_PIXELS
 from detservo.datasets.report import Report
 from detservo.progress import track
@@ -48,6 +60,7 @@ def validate_dataset(
     by_path: dict[str, str] = {}
     jobs: list[tuple[str, dict, Path]] = []
     n_images = n_anns = 0
+    images_dir = (root / "images").resolve()
     for split_name, split in dataset.splits.items():
         ann_file = f"annotations/{split_name}.json"
         got = [(c.get("id"), c.get("name")) for c in split.categories]
@@ -56,6 +69,7 @@ def validate_dataset(
                 "categories", ann_file, f"categories {got} differ from dataset.yaml's {want_cats}"
             )
         records = {}
+        sizes_ok: set[int] = {rec["id"] for rec in split.images}
         for k, rec in enumerate(split.images):
             where = f"{ann_file}: images[{k}] (id {rec.get('id')})"
             n_images += 1
@@ -66,6 +80,14 @@ def validate_dataset(
                 )
             image_ids[iid] = where
             records[iid] = rec
+            bad = [
+                f"{key} {rec.get(key)!r}"
+                for key in ("width", "height")
+                if not (is_int(rec.get(key)) and rec[key] > 0)
+            ]
+            if bad:
+                report.error("bad-field", where, f"{' and '.join(bad)}: not a positive integer")
+                sizes_ok.discard(iid)
             rel = (
                 safe_relpath(rec.get("file_name", ""))
                 if isinstance(rec.get("file_name"), str)
@@ -86,6 +108,10 @@ def validate_dataset(
                 )
                 continue
             by_path[rel.lower()] = where
+            outside = link_outside(images_dir, rel, "the dataset's images/ folder")
+            if outside:
+                report.error("unsafe-path", where, f"images/{rel} {outside}")
+                continue
             jobs.append((where, rec, root / "images" / rel))
         for k, ann in enumerate(split.annotations):
             where = f"{ann_file}: annotations[{k}] (id {ann.get('id')})"
@@ -105,18 +131,22 @@ def validate_dataset(
                 )
                 continue
             cid = ann.get("category_id")
-            if not isinstance(cid, int) or not 0 <= cid < n_classes:
+            if not is_int(cid) or not 0 <= cid < n_classes:
+                why = "is not an integer" if not is_int(cid) else "is not a class"
                 report.error(
-                    "unknown-class",
-                    where,
-                    f"category_id {cid!r} is not a class (0..{n_classes - 1})",
+                    "unknown-class", where, f"category_id {cid!r} {why} (0..{n_classes - 1})"
                 )
             bbox = ann.get("bbox")
             if not is_four_numbers(bbox):
                 report.error("bad-box", where, f"bbox must be 4 numbers, got {bbox!r}")
                 continue
-            result = check_box(xywh_to_xyxy(bbox)[0], rec.get("width", 0), rec.get("height", 0))
-            if result.problem:
+            if ann["image_id"] not in sizes_ok:
+                result = None  # the image's size is unusable (reported above)
+            else:
+                result = check_box(xywh_to_xyxy(bbox)[0], rec["width"], rec["height"])
+            if result is None:
+                pass
+            elif result.problem:
                 report.error("bad-box", where, result.problem)
             elif result.clipped_by > 0:
                 report.warning(
@@ -126,8 +156,10 @@ def validate_dataset(
                 )
             if "iscrowd" not in ann:
                 report.error("missing-field", where, "no 'iscrowd'")
+            elif not is_int(ann["iscrowd"]) or ann["iscrowd"] not in (0, 1):
+                report.error("bad-field", where, f"iscrowd must be 0 or 1, got {ann['iscrowd']!r}")
             area = ann.get("area")
-            if not isinstance(area, (int, float)):
+            if not is_number(area):
                 report.error("missing-field", where, "no numeric 'area'")
             elif (
                 not math.isclose(area, bbox[2] * bbox[3], rel_tol=1e-6, abs_tol=1e-6)
@@ -153,7 +185,9 @@ def validate_dataset(
                 f"images/{rec['file_name']}",
                 f"{conv} image decoded to 8-bit RGB",
             )
-        if (rec.get("width"), rec.get("height")) != (info.width, info.height):
+        if not all(is_int(rec.get(k)) and rec[k] > 0 for k in ("width", "height")):
+            pass  # reported as a bad field above
+        elif (rec["width"], rec["height"]) != (info.width, info.height):
             report.error(
                 "size-mismatch",
                 where,

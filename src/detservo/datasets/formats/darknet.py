@@ -19,11 +19,18 @@ the parent of ``data/``); the first existing file wins. Splits: ``train`` -> tra
 
 from __future__ import annotations
 
-from pathlib import Path
+import itertools
+from pathlib import Path, PurePosixPath
 
 from detservo.datasets.boxes import xywh_to_xyxy, xyxy_to_cxcywhn
 from detservo.datasets.canonical import Dataset
-from detservo.datasets.source import Source, SourceItem, parse_label_file, read_text
+from detservo.datasets.source import (
+    Source,
+    SourceItem,
+    check_names,
+    parse_label_file,
+    read_text,
+)
 from detservo.errors import DetservoError
 
 SPLIT_KEYS = {"train": "train", "valid": "val", "test": "test"}
@@ -41,6 +48,27 @@ def read_obj_data(path: Path) -> dict[str, str]:
         key, value = (s.strip() for s in line.split("=", 1))
         entries[key] = value
     return entries
+
+
+def read_names(path: Path) -> list[str]:
+    """The class names of a names file: one a line, blank lines skipped, each name once."""
+    names: list[str] = []
+    line_of: dict[str, int] = {}
+    for lineno, line in enumerate(read_text(path, "names file").splitlines(), start=1):
+        name = line.strip()
+        if not name:
+            continue
+        if name in line_of:
+            raise DetservoError(
+                f"class name '{name}' is listed twice (lines {line_of[name]} and {lineno})",
+                where=f"{path}:{lineno}",
+            )
+        line_of[name] = lineno
+        names.append(name)
+    if not names:
+        raise DetservoError("names file lists no classes", where=path)
+    check_names(names, path)
+    return names
 
 
 def _resolve(value: str, bases: list[Path]) -> Path:
@@ -82,9 +110,7 @@ def read(src: Path) -> Source:
             f"names file '{entries['names']}' not found (looked in {bases[0]} and {bases[1]})",
             where=obj,
         )
-    names = [n.strip() for n in read_text(names_path, "names file").splitlines() if n.strip()]
-    if not names:
-        raise DetservoError("names file lists no classes", where=names_path)
+    names = read_names(names_path)
     if "classes" in entries:
         try:
             declared = int(entries["classes"])
@@ -137,15 +163,18 @@ def write(dataset: Dataset, out: Path) -> None:
     """Write ``dataset`` in the AlexeyAB layout into folder ``out`` (which must be new).
 
     ``out/obj.data``, ``out/obj.names``, ``out/<train|valid|test>.txt`` with paths relative
-    to ``out``, images under ``out/obj/`` with the label file beside each.
+    to ``out``, images under ``out/obj/`` with the label file beside each. An image named
+    ``obj/rest`` goes to ``out/obj/rest`` (not ``obj/obj/rest``): :func:`read` names it
+    ``obj/rest`` again, so a round trip through darknet leaves the paths as they are.
     """
     (out / "obj.names").write_text("".join(f"{n}\n" for n in dataset.class_names), encoding="utf-8")
     lines = [f"classes = {len(dataset.class_names)}"]
+    used: set[str] = set()
     for split_name, split in dataset.splits.items():
         key = EXPORT_KEYS.get(split_name, split_name)
         listing = []
         for i, record in enumerate(split.images):
-            rel = f"obj/{record['file_name']}"
+            rel = f"obj/{place(record['file_name'], 'obj', used)}"
             dst = out / rel
             dst.parent.mkdir(parents=True, exist_ok=True)
             dst.write_bytes(split.image_path(i).read_bytes())
@@ -157,6 +186,27 @@ def write(dataset: Dataset, out: Path) -> None:
             lines.append(f"{key} = {key}.txt")
     lines += ["names = obj.names", "backup = backup/"]
     (out / "obj.data").write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def place(file_name: str, folder: str, used: set[str]) -> str:
+    """Where an exporter puts image ``file_name`` inside ``folder``, relative to it.
+
+    A leading ``folder/`` is dropped (the importers add it back), so that export then
+    import is a fixed point instead of nesting ``folder/folder/...`` deeper each time.
+    The path without its suffix (which names the label file) stays unique,
+    case-insensitively, among ``used``, which is updated: on a clash the full name is
+    used, else a ``_1``, ``_2``... suffix is added to the stem.
+    """
+    path = PurePosixPath(file_name)
+    inside = len(path.parts) > 1 and path.parts[0] == folder
+    stripped = str(path.relative_to(folder)) if inside else file_name
+    numbered = (f"{path.with_suffix('')}_{k}{path.suffix}" for k in itertools.count(1))
+    for candidate in itertools.chain((stripped, file_name), numbered):
+        key = str(PurePosixPath(candidate).with_suffix("")).lower()
+        if key not in used:
+            used.add(key)
+            return candidate
+    raise AssertionError("unreachable")
 
 
 def label_lines(split, index: int) -> str:
