@@ -110,6 +110,10 @@ OUT_CASES = {
     "perf": ("file", ["perf", "--group", MISSING, "--out", "OUT"]),
     "sim": ("folder", ["sim", "--model", MISSING + ".onnx", *TASK, "--out", "OUT"]),
     "bench": ("folder", ["bench", "--model", MISSING + ".onnx", "--out", "OUT"]),
+    "train": (
+        "folder",
+        ["train", "--data", MISSING, "--recipe", MISSING + ".yaml", "--out", "OUT"],
+    ),
 }
 
 

@@ -566,8 +566,9 @@ def train_cmd(
         workers=workers,
     )
     recipe_path = recipe or Path("training/fast.yaml")
-    cfg = load_recipe(recipe) if recipe is not None or not resume else None
     out = out or Path("runs") / recipe_path.stem
+    _check_out(out)
+    cfg = load_recipe(recipe) if recipe is not None or not resume else None
     result = run_training(
         data,
         cfg,
