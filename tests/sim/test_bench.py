@@ -186,7 +186,7 @@ def test_bench_and_sim_take_a_robot_yaml(tmp_path):
 
 def test_score_option_sets_the_exported_models_threshold(exported, capsys):
     """--score reaches the detector a worker builds; the default is the card's; the
-    oracle has no threshold and a score outside [0, 1) is refused, each in one line."""
+    oracle has no threshold and a score outside [0, 1] is refused, each in one line."""
     import numpy as np
 
     path, card = exported
@@ -210,4 +210,4 @@ def test_score_option_sets_the_exported_models_threshold(exported, capsys):
     assert "oracle has none" in capsys.readouterr().err
     args = ["sim", "--model", str(path), "--task", "pick:C-BS:input", "--score", "1.5"]
     assert main(args) == 1
-    assert "--score must be in [0, 1)" in capsys.readouterr().err
+    assert "--score must be in [0, 1], got 1.5" in capsys.readouterr().err
