@@ -143,7 +143,9 @@ def _check_out(path: Path | None, kind: str = "folder") -> None:
 def data_import(
     src: Annotated[
         list[Path],
-        typer.Argument(help="obj.data / data.yaml (or its folder), or COCO .json file(s)."),
+        typer.Argument(
+            help="obj.data / data.yaml (or its folder), a darknet folder of labelled images with its .names file, or COCO .json file(s)."
+        ),
     ],
     format: Annotated[str, typer.Option("--format", "-f", help="darknet | yolo | coco")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Canonical dataset folder to create.")],

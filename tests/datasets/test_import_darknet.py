@@ -329,3 +329,59 @@ def test_darknet_export_import_is_a_fixed_point(canonical, tmp_path, cli):
         assert [r["file_name"] for s in load(canonical).splits.values() for r in s.images] == names
     first, second = tree(tmp_path / "dk1"), tree(tmp_path / "dk2")
     assert first == second and all(p.count("obj/") == 1 for p in first if p.endswith(".jpg"))
+
+
+def _labelled_folder(root: Path) -> Path:
+    """A darknet data set as it is often shared: obj.names and images in nested folders
+    (portrait frames), a label file beside each but one."""
+    rng = np.random.default_rng(4)
+    (root / "day1" / "r4").mkdir(parents=True)
+    (root / "day2").mkdir()
+    (root / "obj.names").write_text("ball\nobstacle\ngoal post\n")
+    for rel, label in [
+        ("day1/r4/a.jpg", "0 0.5 0.5 0.25 0.125\n2 0.25 0.75 0.1 0.2\n"),
+        ("day1/r4/b.jpg", None),
+        ("day2/c.png", "1 0.5 0.25 0.5 0.25\n"),
+    ]:
+        cv2.imwrite(str(root / rel), rng.integers(0, 255, (80, 60, 3), dtype=np.uint8))
+        if label is not None:
+            (root / rel).with_suffix(".txt").write_text(label)
+    return root
+
+
+def test_a_folder_of_labelled_images_with_a_names_file_imports(tmp_path, cli):
+    src = _labelled_folder(tmp_path / "msl")
+    r = cli("data", "import", src, "-f", "darknet", "-o", tmp_path / "ds")
+    assert r.code == 0, r.err
+    assert "no label file" in r.out + r.err  # the unlabelled frame is a background image
+    ds = load(tmp_path / "ds")
+    assert list(ds.splits) == ["all"] and ds.class_names == ["ball", "obstacle", "goal post"]
+    split = ds["all"]
+    names = {rec["file_name"]: split.annotations_of(rec["id"]) for rec in split.images}
+    assert set(names) == {"day1/r4/a.jpg", "day1/r4/b.jpg", "day2/c.png"}
+    assert names["day1/r4/b.jpg"] == []
+    a = sorted(names["day1/r4/a.jpg"], key=lambda x: x["category_id"])
+    # 60 x 80 portrait frame: cx 0.5 w 0.25 -> x 22.5..37.5; cy 0.5 h 0.125 -> y 35..45
+    assert [x["category_id"] for x in a] == [0, 2]
+    np.testing.assert_allclose(a[0]["bbox"], [22.5, 35.0, 15.0, 10.0], atol=1e-6)
+
+
+def test_a_folder_without_obj_data_needs_one_names_file(tmp_path, cli):
+    src = _labelled_folder(tmp_path / "msl")
+    (src / "obj.names").rename(src / "a.names")
+    (src / "b.names").write_text("x\n")
+    r = cli("data", "import", src, "-f", "darknet", "-o", tmp_path / "ds")
+    assert r.code == 1 and not (tmp_path / "ds").exists()
+    assert r.error_lines == [
+        f"error: {src}: no obj.data here, and no single names file to read the classes from "
+        "(obj.names or one *.names; found: a.names, b.names)"
+    ]
+    (src / "b.names").unlink()
+    assert cli("data", "import", src, "-f", "darknet", "-o", tmp_path / "ds").code == 0
+
+
+def test_a_folder_with_a_names_file_and_no_images_is_refused(tmp_path, cli):
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / "obj.names").write_text("ball\n")
+    r = cli("data", "import", tmp_path / "empty", "-f", "darknet", "-o", tmp_path / "ds")
+    assert r.code == 1 and "no images" in r.error_lines[0]

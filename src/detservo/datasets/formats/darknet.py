@@ -15,6 +15,11 @@ Relative paths are resolved against the folder of ``obj.data`` and then its pare
 (darknet resolves them against its working folder, which in the AlexeyAB layout is
 the parent of ``data/``); the first existing file wins. Splits: ``train`` -> train,
 ``valid`` -> val, ``test`` (if present) -> test.
+
+A folder without ``obj.data`` is read as many darknet data sets are shared: one names
+file at its top (``obj.names``, or its only ``*.names``) and every image below it, at
+any depth, with its label file beside it; all images go to the split ``all`` (split
+them with ``detservo data split``), each named by its path inside the folder.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ from detservo.datasets.source import (
 from detservo.errors import DetservoError
 
 SPLIT_KEYS = {"train": "train", "valid": "val", "test": "test"}
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
 EXPORT_KEYS = {"train": "train", "val": "valid", "test": "test", "all": "train"}
 
 
@@ -98,7 +104,10 @@ def label_path_for(image: Path) -> Path:
 
 
 def read(src: Path) -> Source:
-    """Parse an obj.data (or a folder holding one) into a :class:`Source`."""
+    """Parse an obj.data (or a folder holding one, or a folder of labelled images with a
+    names file) into a :class:`Source`."""
+    if src.is_dir() and not (src / "obj.data").exists():
+        return read_folder(src)
     obj = src / "obj.data" if src.is_dir() else src
     entries = read_obj_data(obj)
     bases = [obj.parent.resolve(), obj.parent.resolve().parent]
@@ -137,17 +146,54 @@ def read(src: Path) -> Source:
             item = SourceItem(
                 SPLIT_KEYS[key], image, _dataset_name(image, bases), f"{list_path}:{lineno}"
             )
-            label_path = label_path_for(image)
-            if label_path.is_file():
-                parse_label_file(label_path, len(names), item)
-            elif image.exists():
-                source.report.warning(
-                    "missing-label-file",
-                    label_path,
-                    "no label file: imported as an image without objects",
-                )
-            source.items.append(item)
+            _read_labels(source, item)
     return source
+
+
+def read_folder(root: Path) -> Source:
+    """A folder of labelled images and one names file, without obj.data (module doc)."""
+    names_path = root / "obj.names"
+    if not names_path.is_file():
+        candidates = sorted(root.glob("*.names"))
+        if len(candidates) != 1:
+            found = ", ".join(p.name for p in candidates) or "none"
+            raise DetservoError(
+                "no obj.data here, and no single names file to read the classes from "
+                f"(obj.names or one *.names; found: {found})",
+                where=root,
+            )
+        names_path = candidates[0]
+    names = read_names(names_path)
+    base = root.resolve()
+    images = sorted(
+        p for p in root.rglob("*") if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file()
+    )
+    if not images:
+        raise DetservoError(
+            f"no images ({', '.join(IMAGE_SUFFIXES)}) in this folder or below it", where=root
+        )
+    source = Source("darknet", root, names, [])
+    for image in images:
+        rel = image.relative_to(root).as_posix()
+        if not image.resolve().is_relative_to(base):
+            raise DetservoError(f"is a link to {image.resolve()}, outside {base}", where=image)
+        _read_labels(source, SourceItem("all", image, rel, str(image)))
+    return source
+
+
+def _read_labels(source: Source, item: SourceItem) -> None:
+    """Parse ``item``'s label file into it and add it to ``source``; an image without
+    one is an image without objects (as darknet reads it), with a warning."""
+    label_path = label_path_for(item.image)
+    if label_path.is_file():
+        parse_label_file(label_path, len(source.names), item)
+    elif item.image.exists():
+        source.report.warning(
+            "missing-label-file",
+            label_path,
+            "no label file: imported as an image without objects",
+        )
+    source.items.append(item)
 
 
 def _dataset_name(image: Path, bases: list[Path]) -> str:
