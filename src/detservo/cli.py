@@ -255,16 +255,33 @@ def data_split(
     val: Annotated[float, typer.Option(help="Fraction of images for val.")] = 0.1,
     test: Annotated[float, typer.Option(help="Fraction of images for test.")] = 0.1,
     seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+    by_folder: Annotated[
+        bool,
+        typer.Option(
+            "--by-folder",
+            help="Keep each folder's images in one split (e.g. one robot on one day), "
+            "instead of stratifying by class.",
+        ),
+    ] = False,
 ):
     """Pool all images and split them into train, val and test, stratified so that every split
-    has every class.
+    has every class, or whole folders to a split.
 
     Example: `detservo data split datasets/mine --val 0.1 --test 0.1 --seed 0`
     """
-    from detservo.datasets.split import split_dataset
+    from detservo.datasets.split import folder_of, split_dataset
 
-    ds = split_dataset(dataset, val=val, test=test, seed=seed)
+    ds = split_dataset(dataset, val=val, test=test, seed=seed, by_folder=by_folder)
     typer.echo("split " + ", ".join(f"{k}: {len(v)} images" for k, v in ds.splits.items()))
+    if by_folder:
+        for name, split in ds.splits.items():
+            folders = sorted({folder_of(r) for r in split.images})
+            typer.echo(f"  {name}: {', '.join(folders)}")
+        for name, split in ds.splits.items():
+            held = {a["category_id"] for a in split.annotations}
+            missing = [c for i, c in enumerate(ds.class_names) if i not in held]
+            if missing:
+                typer.echo(f"note: {name} holds no {', '.join(missing)}", err=True)
 
 
 @data_app.command("merge")

@@ -2,6 +2,7 @@
 
 import json
 
+import cv2
 import numpy as np
 import pytest
 
@@ -107,3 +108,48 @@ def test_preview_with_augmentation_shows_pairs(canonical, cli, tmp_path):
     # two cells per image (before | after) instead of one
     a, b = read_rgb(out).shape, read_rgb(plain).shape
     assert a[0] * a[1] > 1.8 * b[0] * b[1]
+
+
+def test_assign_groups_keeps_groups_whole_and_fills_every_split():
+    from detservo.datasets.split import assign_groups
+
+    fractions = {"train": 0.7, "val": 0.15, "test": 0.15}
+    sizes = [120, 80, 60, 62, 70, 30, 29]
+    names = assign_groups(sizes, fractions, seed=0)
+    assert len(names) == len(sizes) and set(names) == {"train", "val", "test"}
+    share = {s: sum(n for n, k in zip(sizes, names, strict=True) if k == s) for s in fractions}
+    assert share["train"] > share["val"] and share["train"] > share["test"]
+    assert assign_groups(sizes, fractions, seed=0) == names  # seeded
+    # the largest group goes where most images are wanted
+    assert names[0] == "train"
+    # one tiny group per small split even when the big ones alone would meet the shares
+    assert set(assign_groups([500, 400, 1, 1], fractions, seed=3)) == {"train", "val", "test"}
+    with pytest.raises(DetservoError, match=r"2 folder\(s\) are too few to split by folder"):
+        assign_groups([10, 10], fractions)
+
+
+def test_split_by_folder_puts_no_folder_in_two_splits(tmp_path, cli):
+    rng = np.random.default_rng(2)
+    src = tmp_path / "src"
+    folders = {"day1/r4": 6, "day1/r7": 5, "day2/r2": 4, "day2/r6": 3}
+    for folder, n in folders.items():
+        (src / folder).mkdir(parents=True)
+        for i in range(n):
+            cv2.imwrite(str(src / folder / f"{i}.jpg"), rng.integers(0, 255, (40, 60, 3), np.uint8))
+            (src / folder / f"{i}.txt").write_text(f"{i % 2} 0.5 0.5 0.2 0.2\n")
+    (src / "obj.names").write_text("a\nb\n")
+    assert cli("data", "import", src, "-f", "darknet", "-o", tmp_path / "ds").code == 0
+    r = cli("data", "split", tmp_path / "ds", "--by-folder", "--val", "0.2", "--test", "0.2")
+    assert r.code == 0, r.err
+    ds = load(tmp_path / "ds")
+    seen = {}
+    for name, split in ds.splits.items():
+        for rec in split.images:
+            folder = rec["file_name"].rsplit("/", 1)[0]
+            assert seen.setdefault(folder, name) == name, folder
+    assert set(seen) == set(folders) and set(seen.values()) == {"train", "val", "test"}
+    assert sum(len(s.images) for s in ds.splits.values()) == sum(folders.values())
+    for name in ds.splits:
+        info = json.loads((tmp_path / "ds" / "annotations" / f"{name}.json").read_text())["info"]
+        assert info["folders"] == sorted(f for f, s in seen.items() if s == name)
+        assert f"  {name}: " in r.out

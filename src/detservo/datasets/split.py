@@ -7,12 +7,19 @@ each goes to the split that still wants most of that class (ties: the split that
 wants most images overall, then the seeded order). A final pass makes sure every
 split with a non-zero fraction holds every class, moving single images from the
 split richest in that class; a class with fewer images than splits is an error.
+
+Split by folder (``by_folder``): the images of one folder (the folder part of their
+``file_name``, e.g. one robot on one day) stay together, so that no folder is in two
+splits. Whole folders are dealt out, largest first (ties in the seeded order), each to
+the split furthest below its share of the images; a split left without a folder then
+takes the smallest folder of the split holding most of them. With few folders the
+fractions are met only roughly; the split files record their folders.
 """
 
 from __future__ import annotations
 
 from collections import defaultdict
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 
 import numpy as np
 
@@ -80,8 +87,42 @@ def _ensure_every_class(
             assignment[i] = s
 
 
-def split_dataset(root: str | Path, val: float = 0.1, test: float = 0.1, seed: int = 0) -> Dataset:
-    """Re-split the dataset at ``root`` (all its images pooled) into train/val/test in place."""
+def assign_groups(sizes: list[int], fractions: dict[str, float], seed: int = 0) -> list[str]:
+    """The split name of each group of ``sizes[g]`` images (see module doc, by folder)."""
+    names = [s for s, f in fractions.items() if f > 0]
+    if len(sizes) < len(names):
+        raise DetservoError(
+            f"{len(sizes)} folder(s) are too few to split by folder into {', '.join(names)}"
+        )
+    want = np.array([fractions[s] for s in names]) * sum(sizes)
+    order = np.random.default_rng(seed).permutation(len(sizes))
+    assignment = np.empty(len(sizes), dtype=np.int64)
+    for g in sorted(order, key=lambda g: -sizes[g]):  # stable: seeded order within a size
+        k = int(np.argmax(want))
+        assignment[g] = k
+        want[k] -= sizes[g]
+    for k in range(len(names)):
+        if not np.any(assignment == k):
+            donor = int(np.argmax(np.bincount(assignment, minlength=len(names))))
+            mine = [g for g in range(len(sizes)) if assignment[g] == donor]
+            assignment[min(mine, key=lambda g: sizes[g])] = k
+    return [names[k] for k in assignment]
+
+
+def folder_of(record: dict) -> str:
+    """The folder part of an image record's ``file_name`` (``.`` at the top)."""
+    return PurePosixPath(record["file_name"]).parent.as_posix()
+
+
+def split_dataset(
+    root: str | Path,
+    val: float = 0.1,
+    test: float = 0.1,
+    seed: int = 0,
+    by_folder: bool = False,
+) -> Dataset:
+    """Re-split the dataset at ``root`` (all its images pooled) into train/val/test in place:
+    stratified by class, or with ``by_folder`` whole folders to a split."""
     if not (0 <= val < 1 and 0 <= test < 1 and val + test < 1):
         raise DetservoError(
             f"fractions val={val} test={test} must be in [0, 1) with val + test < 1"
@@ -100,13 +141,22 @@ def split_dataset(root: str | Path, val: float = 0.1, test: float = 0.1, seed: i
     fractions = {"train": 1 - val - test, "val": val, "test": test}
     if len(images) < sum(1 for f in fractions.values() if f > 0):
         raise DetservoError(f"{len(images)} images are too few to split", where=ds.root)
-    names = assign_splits(classes, fractions, len(ds.class_names), seed)
+    if by_folder:
+        folders = sorted({folder_of(r) for r in images})
+        sizes = [sum(1 for r in images if folder_of(r) == f) for f in folders]
+        split_of = dict(zip(folders, assign_groups(sizes, fractions, seed), strict=True))
+        names = [split_of[folder_of(r)] for r in images]
+    else:
+        names = assign_splits(classes, fractions, len(ds.class_names), seed)
     cats = next(iter(ds.splits.values())).categories
     out = {}
     for s in (k for k, f in fractions.items() if f > 0):
         recs = [r for r, n in zip(images, names, strict=True) if n == s]
+        info = {"dataset": ds.spec.name, "split": s, "seed": seed}
+        if by_folder:
+            info["folders"] = sorted({folder_of(r) for r in recs})
         out[s] = {
-            "info": {"dataset": ds.spec.name, "split": s, "seed": seed},
+            "info": info,
             "images": recs,
             "annotations": [a for r in recs for a in anns_by_image[r["id"]]],
             "categories": cats,
