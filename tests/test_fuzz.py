@@ -143,7 +143,7 @@ def run_cli(*args) -> int:
         code = main([str(a) for a in args])
     errors = [line for line in err.getvalue().splitlines() if line.startswith("error:")]
     assert "Traceback" not in err.getvalue()
-    assert code in (0, 1, 2), (code, err.getvalue()[-2000:])
+    assert code in (0, 1), (code, err.getvalue()[-2000:])  # 2, a usage error, is the test's own
     if code:  # one line per finding (an import lists every bad record), never a stack
         assert errors, err.getvalue()[-2000:]
     return code
@@ -195,8 +195,6 @@ def test_darknet_import(sources, data):
             "darknet",
             "-o",
             root / "out",
-            "--workers",
-            1,
         )
 
 
@@ -232,8 +230,6 @@ def test_coco_import(sources, data):
             root / "imgs",
             "-o",
             root / "out",
-            "--workers",
-            1,
         )
 
 
