@@ -72,15 +72,7 @@ def test_eval_cli_scores_a_file_with_degenerate_boxes_and_reports_them(canonical
     from detservo.datasets import load
 
     split = load(canonical)["val"]
-    preds = [
-        {
-            "image_id": a["image_id"],
-            "category_id": a["category_id"],
-            "bbox": a["bbox"],
-            "score": 0.9,
-        }
-        for a in split.annotations
-    ]
+    preds = [_good(a["image_id"], a["category_id"], a["bbox"], 0.9) for a in split.annotations]
     x, y, w, _ = preds[0]["bbox"]
     preds.append({**preds[0], "bbox": [x, y, w, 0], "score": 0.5})
     path = tmp_path / "p.json"

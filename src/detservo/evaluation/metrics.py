@@ -45,6 +45,7 @@ from detservo.evaluation.matching import (
     match_class,
     precision_recall,
 )
+from detservo.evaluation.predictions import count_degenerate
 
 THRESHOLDS = (0.5, 0.75)
 SIZE_BINS = {"tiny": (0, 16), "small": (16, 32), "medium": (32, 96), "large": (96, 1e5)}
@@ -224,8 +225,6 @@ def evaluate(
 ) -> dict[str, Any]:
     """The ``darknet`` and ``coco`` blocks of the eval JSON (and ``conventions`` if asked),
     and the count of ``degenerate_boxes``."""
-    from detservo.evaluation.predictions import count_degenerate
-
     gt, dets = group_by_class(split, predictions, len(names))
     result = {
         "darknet": darknet_block(gt, dets, names),

@@ -18,34 +18,25 @@ evaluation counts such boxes (:func:`count_degenerate`). Ground truth refuses th
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
 
+from detservo.config import parse_json
 from detservo.datasets.canonical import Split
+from detservo.datasets.checks import is_four_numbers, is_int, is_number
 from detservo.errors import DetservoError
-
-
-def _is_number(value: object) -> bool:
-    """A finite int or float, not a bool."""
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def _is_integer(value: object) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
 
 
 def load_predictions(path: str | Path, split: Split, n_classes: int) -> list[dict]:
     path = Path(path)
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise DetservoError("predictions file not found", where=path) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+    except UnicodeDecodeError as exc:
         raise DetservoError(f"not a JSON file: {exc}", where=path) from None
-    except RecursionError:
-        raise DetservoError("not a JSON file: nested too deeply", where=path) from None
+    data = parse_json(text, path)
     if not isinstance(data, list):
         raise DetservoError("expected a JSON list of detections (COCO results format)", where=path)
     image_ids = {r["id"] for r in split.images}
@@ -57,23 +48,23 @@ def load_predictions(path: str | Path, split: Split, n_classes: int) -> list[dic
                 "a detection needs image_id, category_id, bbox and score", where=where
             )
         image_id = p["image_id"]
-        if not _is_integer(image_id):
+        if not is_int(image_id):
             raise DetservoError(f"image_id must be an integer, got {_short(image_id)}", where=where)
         if image_id not in image_ids:
             raise DetservoError(
                 f"image_id {image_id!r} is not an image of split '{split.name}'", where=where
             )
         category = p["category_id"]
-        if not _is_integer(category) or not 0 <= category < n_classes:
+        if not is_int(category) or not 0 <= category < n_classes:
             raise DetservoError(
                 f"category_id {_short(category)} is not a class (0..{n_classes - 1})", where=where
             )
         bbox, score = p["bbox"], p["score"]
-        if not (isinstance(bbox, list) and len(bbox) == 4 and all(map(_is_number, bbox))):
+        if not (is_four_numbers(bbox) and all(map(math.isfinite, bbox))):
             raise DetservoError(
                 f"bbox must be 4 finite numbers [x, y, w, h], got {_short(bbox)}", where=where
             )
-        if not (_is_number(score) and 0.0 <= score <= 1.0):
+        if not (is_number(score) and 0.0 <= score <= 1.0):  # NaN fails the range
             raise DetservoError(
                 f"score must be a real number in [0, 1], got {_short(score)}", where=where
             )

@@ -39,6 +39,7 @@ import re
 from pathlib import Path
 from typing import Any
 
+from detservo.config import parse_json
 from detservo.errors import DetservoError
 
 CARD_FORMAT = "detservo-card/1"
@@ -86,15 +87,14 @@ def read_card(path: str | Path) -> dict[str, Any]:
     """Read and check a card (one-line DetservoError on any problem, see :func:`validate_card`)."""
     path = Path(path)
     try:
-        card = json.loads(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise DetservoError(
             "model card not found (export writes NAME.json beside NAME.onnx)", where=path
         ) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+    except UnicodeDecodeError as exc:
         raise DetservoError(f"card is not JSON: {exc}", where=path) from None
-    except RecursionError:
-        raise DetservoError("card is not JSON: nested too deeply", where=path) from None
+    card = parse_json(text, path)
     validate_card(card, path)
     return card
 
