@@ -142,8 +142,6 @@ def _pid_alive(pid: int) -> bool | None:
     """Whether process ``pid`` runs on this host; None where that cannot be checked."""
     if os.name != "posix":
         return None  # os.kill(pid, 0) would terminate the process on Windows
-    if pid == os.getpid():
-        return True
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -212,13 +210,21 @@ def atomic_dir(out: str | os.PathLike, overwrite: bool = False) -> Iterator[Path
         raise
 
 
-def _publish_dir(tmp: Path, out: Path, overwrite: bool) -> None:
+def _rename_or_refuse(tmp: Path, out: Path) -> None:
+    """Rename ``tmp`` to ``out``; an ``out`` that appeared meanwhile is a DetservoError."""
     try:
         rename_noreplace(tmp, out)
-        return
     except FileExistsError:
-        if not overwrite:
-            raise DetservoError(APPEARED, where=out) from None
+        raise DetservoError(APPEARED, where=out) from None
+
+
+def _publish_dir(tmp: Path, out: Path, overwrite: bool) -> None:
+    if not overwrite:
+        _rename_or_refuse(tmp, out)
+        return
+    with contextlib.suppress(FileExistsError):
+        rename_noreplace(tmp, out)
+        return
     if _kernel_rename(tmp, out, _RENAME_EXCHANGE):  # tmp now holds the old output
         _remove(tmp)
         return
@@ -258,10 +264,7 @@ def atomic_file(out: str | os.PathLike, overwrite: bool = True) -> Iterator[Path
         if overwrite:
             os.replace(tmp, out)
         else:
-            try:
-                rename_noreplace(tmp, out)
-            except FileExistsError:
-                raise DetservoError(APPEARED, where=out) from None
+            _rename_or_refuse(tmp, out)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()

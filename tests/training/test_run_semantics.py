@@ -14,20 +14,9 @@ from detservo.training import loop
 from detservo.training.checkpoint import load_checkpoint
 from detservo.training.loop import train
 from detservo.training.schedule import learning_rate
+from tests.training.test_training import TINY_RECIPE
 
-SSD = "ssdlite320_mobilenet_v3_large"
-BASE = dict(
-    model=SSD,
-    weights="none",
-    epochs=1,
-    batch_size=2,
-    workers=0,
-    precision="fp32",
-    schedule={"warmup_iters": 1},
-    channels_last=False,
-    sample_images=2,
-    bn_batches=1,
-)
+BASE = {**TINY_RECIPE, "epochs": 1, "bn_batches": 1}
 
 
 def recipe_file(tmp_path, name="r.yaml", **kw):

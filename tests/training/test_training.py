@@ -24,22 +24,24 @@ SSD = "ssdlite320_mobilenet_v3_large"
 RECIPES = Path(__file__).resolve().parents[2] / "training"
 
 
+TINY_RECIPE = dict(
+    model=SSD,
+    weights="none",
+    epochs=2,
+    batch_size=2,
+    workers=0,
+    precision="fp32",
+    schedule={"warmup_iters": 1},
+    channels_last=False,
+    sample_images=2,
+)
+"""A small, quick CPU recipe for the ``tiny`` data (as a dict: also written as YAML)."""
+
+
 def recipe(**kw):
-    base = dict(
-        model=SSD,
-        weights="none",
-        epochs=2,
-        batch_size=2,
-        workers=0,
-        precision="fp32",
-        schedule={"warmup_iters": 1},
-        channels_last=False,
-        sample_images=2,
-    )
-    base.update(kw)
     from detservo.config import from_dict
 
-    return from_dict(TrainRecipe, base)
+    return from_dict(TrainRecipe, {**TINY_RECIPE, **kw})
 
 
 def fine_tune_from(tiny, run, out, explicit_train=False, **kw):

@@ -412,7 +412,11 @@ class Trainer:
                 checkpoint["stale"],
             )
             self.best, self.history = checkpoint["best_map"], checkpoint["history"]
-            self.best_epoch = checkpoint.get("best_epoch", _epoch_scoring(self.history, self.best))
+            self.best_epoch = (
+                checkpoint["best_epoch"]
+                if "best_epoch" in checkpoint
+                else _epoch_scoring(self.history, self.best)
+            )
             _set_rng_state(checkpoint["rng"], self.generator)
         self.log = _Log(out, ctx.is_main)
 
@@ -658,7 +662,7 @@ class Trainer:
     def validate(self, row: dict) -> list[dict]:
         """Rank 0: predict the val split, add darknet and COCO mAP to ``row``; returns the predictions."""
         split = self.val_split
-        if not self.ctx.is_main or split is None or not len(split):
+        if not self.ctx.is_main or not self.validated:
             return []
         predictions = predict_split(
             self.model,
