@@ -136,6 +136,14 @@ def mutated_document(draw, base):
     return doc
 
 
+def draw_mutation(data, text: str, load, dump) -> str:
+    """``text`` with edits to its characters, or to its values once parsed by ``load`` and
+    written back by ``dump``; hypothesis picks which."""
+    if data.draw(st.booleans()):
+        return data.draw(mutated_text(text))
+    return dump(data.draw(mutated_document(load(text))))
+
+
 def run_cli(*args) -> int:
     """``detservo ARGS``: the exit code; an exception other than DetservoError escapes."""
     out, err = io.StringIO(), io.StringIO()
@@ -203,12 +211,7 @@ def test_darknet_import(sources, data):
 def test_yolo_import(sources, data):
     with scratch_copy(sources["yolo"].parent) as root:
         yaml_path = root / "data.yaml"
-        if data.draw(st.booleans()):
-            text = data.draw(mutated_text(yaml_path.read_text()))
-        else:
-            text = yaml.safe_dump(
-                data.draw(mutated_document(yaml.safe_load(yaml_path.read_text())))
-            )
+        text = draw_mutation(data, yaml_path.read_text(), yaml.safe_load, yaml.safe_dump)
         yaml_path.write_text(text, encoding="utf-8")
         run_cli("data", "import", yaml_path, "-f", "yolo", "-o", root / "out")
 
@@ -238,11 +241,9 @@ def test_coco_import(sources, data):
 def test_validate(sources, data):
     with scratch_copy(sources["canon"]) as root:
         split = data.draw(st.sampled_from(sorted((root / "annotations").glob("*.json"))))
-        if data.draw(st.booleans()):
-            text = json.dumps(data.draw(mutated_document(json.loads(split.read_text()))))
-        else:
-            text = data.draw(mutated_text(split.read_text()))
-        split.write_text(text, encoding="utf-8")
+        split.write_text(
+            draw_mutation(data, split.read_text(), json.loads, json.dumps), encoding="utf-8"
+        )
         run_cli("data", "validate", root)
 
 
@@ -258,11 +259,7 @@ def test_predictions_file(sources, data):
         {"image_id": img["id"], "category_id": 0, "bbox": [4.0, 4.0, 20.0, 10.0], "score": 0.9}
         for img in split.images
     ]
-    text = json.dumps(base)
-    if data.draw(st.booleans()):
-        text = json.dumps(data.draw(mutated_document(base)))
-    else:
-        text = data.draw(mutated_text(text))
+    text = draw_mutation(data, json.dumps(base), json.loads, json.dumps)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "predictions.json"
         path.write_text(text, encoding="utf-8")
@@ -275,10 +272,7 @@ def test_card(data):
     from detservo.export import card as cards
 
     base = json.loads((ROOT / "export" / "ssdlite-rcll.json").read_text())
-    if data.draw(st.booleans()):
-        text = json.dumps(data.draw(mutated_document(base)))
-    else:
-        text = data.draw(mutated_text(json.dumps(base, indent=1)))
+    text = draw_mutation(data, json.dumps(base, indent=1), json.loads, json.dumps)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "model.json"
         path.write_text(text, encoding="utf-8")
@@ -297,10 +291,7 @@ def test_recipe(data):
     from detservo.training.recipe import load_recipe
 
     text = (ROOT / "training" / "fast.yaml").read_text()
-    if data.draw(st.booleans()):
-        text = data.draw(mutated_text(text))
-    else:
-        text = yaml.safe_dump(data.draw(mutated_document(yaml.safe_load(text))))
+    text = draw_mutation(data, text, yaml.safe_load, yaml.safe_dump)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "recipe.yaml"
         path.write_text(text, encoding="utf-8")
@@ -314,10 +305,7 @@ def test_robot_file(data):
     from detservo.servo.robot import ROBOTS_DIR, load_robot
 
     text = (ROBOTS_DIR / "robotino.yaml").read_text()
-    if data.draw(st.booleans()):
-        text = data.draw(mutated_text(text))
-    else:
-        text = yaml.safe_dump(data.draw(mutated_document(yaml.safe_load(text))))
+    text = draw_mutation(data, text, yaml.safe_load, yaml.safe_dump)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "robot.yaml"
         path.write_text(text, encoding="utf-8")

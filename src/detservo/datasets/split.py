@@ -18,7 +18,7 @@ fractions are met only roughly; the split files record their folders.
 
 from __future__ import annotations
 
-from collections import defaultdict
+from collections import Counter, defaultdict
 from pathlib import Path, PurePosixPath
 
 import numpy as np
@@ -142,10 +142,12 @@ def split_dataset(
     if len(images) < sum(1 for f in fractions.values() if f > 0):
         raise DetservoError(f"{len(images)} images are too few to split", where=ds.root)
     if by_folder:
-        folders = sorted({folder_of(r) for r in images})
-        sizes = [sum(1 for r in images if folder_of(r) == f) for f in folders]
-        split_of = dict(zip(folders, assign_groups(sizes, fractions, seed), strict=True))
-        names = [split_of[folder_of(r)] for r in images]
+        image_folders = [folder_of(r) for r in images]
+        sizes = Counter(image_folders)
+        folders = sorted(sizes)
+        groups = assign_groups([sizes[f] for f in folders], fractions, seed)
+        split_of = dict(zip(folders, groups, strict=True))
+        names = [split_of[f] for f in image_folders]
     else:
         names = assign_splits(classes, fractions, len(ds.class_names), seed)
     cats = next(iter(ds.splits.values())).categories

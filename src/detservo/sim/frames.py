@@ -37,8 +37,8 @@ from detservo.sim.simulation import Simulation
 MIN_VISIBILITY = 0.25
 """Objects less visible than this fraction get no label (as in ``rcll-synth.yaml``)."""
 
-FRAMES_PER_ATTEMPT = 10
-"""A low estimate of the frames one attempt gives at ``every`` 8, to size the draw."""
+RENDERED_PER_ATTEMPT = 80
+"""A low estimate of the frames one attempt renders, to size the draw of attempts."""
 
 
 class RecordingSimulation(Simulation):
@@ -86,7 +86,7 @@ def record_servo_frames(
     for draw in range(seed, seed + 1000):
         for proto in loaded:
             jobs += [(proto, a) for a in attempts(proto, seed=draw)]
-        if len(jobs) * FRAMES_PER_ATTEMPT * 8 >= n * every:
+        if len(jobs) * RENDERED_PER_ATTEMPT >= n * every:
             break
     base = DatasetSpec.load(shipped("datasets") / "rcll.yaml")
     provenance = {
