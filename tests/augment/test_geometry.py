@@ -60,6 +60,18 @@ def test_quarter_turn_rejects_bad_turns():
         QuarterTurn(quarter_turns=(0, 4))
 
 
+def test_horizontal_flip_mirrors_pixels_and_boxes():
+    image, boxes, labels = rectangles_scene(H, W, 5, np.random.default_rng(3))
+    pipeline = build_pipeline({"hflip": {"p": 1.0}, "boxes": {"min_area": 0}})
+    out, out_boxes, out_labels = augment_sample(pipeline, image, boxes, labels)
+    np.testing.assert_array_equal(out, image[:, ::-1])
+    expected = np.stack([W - boxes[:, 2], boxes[:, 1], W - boxes[:, 0], boxes[:, 3]], axis=1)
+    np.testing.assert_allclose(out_boxes, expected, rtol=0, atol=1e-3)
+    assert list(out_labels) == list(labels)
+    with pytest.raises(Exception, match="p must be in"):
+        build_pipeline({"hflip": {"p": 1.5}})
+
+
 def test_crop_and_pad_boxes_follow_the_pixels():
     rng = np.random.default_rng(1)
     pipeline = build_pipeline(

@@ -54,6 +54,8 @@ def build_transforms(
     if recipe.rotate90 is not None:
         r = recipe.rotate90
         steps.append(QuarterTurn(quarter_turns=r.quarter_turns, p=r.p))
+    if recipe.hflip is not None:
+        steps.append(A.HorizontalFlip(p=recipe.hflip.p))
     if recipe.crop_and_pad is not None:
         c = recipe.crop_and_pad
         lo, hi = c.percent

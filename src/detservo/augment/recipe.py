@@ -3,7 +3,7 @@
 A recipe lists optional steps; :func:`detservo.augment.build_pipeline` applies the
 present ones in a fixed order (geometry first, then occlusion, then colour)::
 
-    rotate90 -> crop_and_pad -> hide_and_seek -> cutmix -> photometric
+    rotate90 -> hflip -> crop_and_pad -> hide_and_seek -> cutmix -> photometric
 
 Every step has a probability ``p`` of being applied to an image. Colours are RGB
 in 0-255; sizes are pixels unless named as fractions. A ``fill`` is either an RGB
@@ -74,6 +74,18 @@ class Rotate90Step:
             raise ValueError(
                 f"quarter_turns must be a non-empty list of 0..3, got {list(self.quarter_turns)}"
             )
+
+
+@dataclass(frozen=True)
+class HorizontalFlipStep:
+    """Mirror about the vertical centre line: a box (x0, y0, x1, y1) in an image of
+    width W becomes (W - x1, y0, W - x0, y1). For scenes without a left or right
+    (a soccer field, a robot's view of a table); not for text or handed objects."""
+
+    p: float = 0.5
+
+    def __post_init__(self):
+        _check_p(self.p)
 
 
 @dataclass(frozen=True)
@@ -236,6 +248,7 @@ class Recipe:
     name: str = "augment"
     description: str = ""
     rotate90: Rotate90Step | None = None
+    hflip: HorizontalFlipStep | None = None
     crop_and_pad: CropAndPadStep | None = None
     hide_and_seek: HideAndSeekStep | None = None
     cutmix: CutMixStep | None = None
