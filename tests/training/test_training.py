@@ -225,6 +225,34 @@ def test_checkpoint_with_other_classes_needs_explicit_train(tiny, tmp_path):
     assert result.history
 
 
+def test_a_recipe_for_other_classes_trains_a_new_class_head(tiny, tmp_path):
+    from detservo.datasets import load
+    from detservo.training.checkpoint import model_state
+    from detservo.training.loop import init_weights
+
+    run = tmp_path / "r"
+    train(tiny, recipe(epochs=1), run, max_steps_per_epoch=1)
+    spec = tiny / "dataset.yaml"
+    spec.write_text(spec.read_text().replace("name: wedge", "name: cone"))
+    ckpt = run / "weights" / "last.pt"
+    r = recipe(weights=str(ckpt), other_classes="new_head")
+    model = build_model(r.model, len(load(tiny).class_names), r.input_size, r.anchor_scales)
+    fresh = {k: v.clone() for k, v in model.state_dict().items()}
+    init_weights(model, r, load(tiny), explicit_train=False)
+    theirs, ours = model_state(load_checkpoint(ckpt)), model.state_dict()
+    scores = [k for k in ours if "classification_head" in k]
+    boxes = [k for k in ours if "regression_head" in k]
+    assert scores and boxes
+    # same class count, other names: the scores start afresh, the boxes and features are kept
+    assert all(torch.equal(ours[k], fresh[k]) for k in scores)
+    assert not any(torch.equal(ours[k], fresh[k]) for k in boxes if fresh[k].dim() > 1)
+    assert all(torch.equal(ours[k], theirs[k]) for k in boxes)
+    assert torch.equal(
+        ours["backbone.features.0.0.0.weight"], theirs["backbone.features.0.0.0.weight"]
+    )
+    assert fine_tune_from(tiny, run, tmp_path / "t", other_classes="new_head").history
+
+
 def _anchor_sides(model, size=320):
     from torchvision.models.detection.image_list import ImageList
 

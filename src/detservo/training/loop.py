@@ -200,10 +200,13 @@ def init_weights(
     ckpt = load_checkpoint(recipe.weights)
     if ckpt.get("spec"):
         theirs = [c["name"] for c in ckpt["spec"]["classes"]]
-        _check_classes(theirs, dataset, explicit_train, recipe.weights)
+        new_head = _check_classes(theirs, dataset, recipe, explicit_train, recipe.weights)
+    else:
+        new_head = False
     if ckpt.get("format") == FORMAT and ckpt.get("model_name") == recipe.model:
         _check_anchors((ckpt.get("recipe") or {}).get("anchor_scales"), recipe, recipe.weights)
-    copied, kept = _fit_state(model, model_state(ckpt))
+    state = model_state(ckpt)
+    copied, kept = _fit_state(model, without_class_head(state) if new_head else state)
     return f"{recipe.weights} ({len(copied)} tensors copied, {len(kept)} re-initialised)"
 
 
@@ -218,14 +221,37 @@ def _fit_state(
 
 
 def _check_classes(
-    theirs: list[str], dataset: Dataset, explicit_train: bool, where, source: str = "checkpoint"
-) -> None:
-    if theirs != dataset.class_names and not explicit_train:
+    theirs: list[str],
+    dataset: Dataset,
+    recipe: TrainRecipe,
+    explicit_train: bool,
+    where,
+    source: str = "checkpoint",
+) -> bool:
+    """Whether the weights' classes ``theirs`` differ from the dataset's, so that a new
+    class head is trained; raises unless the recipe (``other_classes: new_head``) or an
+    explicit ``--train`` asks for one."""
+    if theirs == dataset.class_names:
+        return False
+    if recipe.other_classes != "new_head" and not explicit_train:
         raise DetservoError(
             f"{source} classes {theirs} differ from the dataset's {dataset.class_names}; "
-            "pass --train head|head+neck|all to train a new class head",
+            "pass --train head|head+neck|all (or set other_classes: new_head in the recipe) "
+            "to train a new class head",
             where=where,
         )
+    return True
+
+
+CLASS_HEAD_KEYS = ("classification_head", "roi_heads.box_predictor.cls_score")
+"""Parameter-name parts of the class scoring layers (SSD, RetinaNet, FCOS; Faster R-CNN)."""
+
+
+def without_class_head(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """``state`` less its class scoring layers: weights trained on other classes give the
+    features and the box regression, never the scores of classes that happen to share an
+    index."""
+    return {k: v for k, v in state.items() if not any(part in k for part in CLASS_HEAD_KEYS)}
 
 
 def _check_anchors(theirs: list[float] | None, recipe: TrainRecipe, where) -> None:
@@ -258,7 +284,9 @@ def _init_from_onnx(
             "(an SSDlite export gives its backbone only to an R-CNN with an FPN body)",
             where=where,
         )
-    _check_classes([c["name"] for c in card["classes"]], dataset, explicit_train, where, "model")
+    new_head = _check_classes(
+        [c["name"] for c in card["classes"]], dataset, recipe, explicit_train, where, "model"
+    )
     made_with = (card.get("provenance") or {}).get("recipe")
     if made_with is not None and not backbone_only:
         _check_anchors(made_with.get("anchor_scales"), recipe, where)
@@ -277,7 +305,8 @@ def _init_from_onnx(
     split = dataset["train"]
     picks = np.unique(np.linspace(0, len(split) - 1, min(CALIBRATION_IMAGES, len(split))).round())
     report = unfold_onnx(source, where, [split.read_image(int(i)) for i in picks])
-    copied, kept = _fit_state(model, source.state_dict())
+    state = source.state_dict()
+    copied, kept = _fit_state(model, without_class_head(state) if new_head else state)
     what = f"{source_name} backbone" if backbone_only else "tensors"
     return f"{where} ({report.describe()}; {len(copied)} {what} copied, {len(kept)} re-initialised)"
 

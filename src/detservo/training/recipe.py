@@ -70,6 +70,9 @@ class TrainRecipe:
     model: str
     weights: str = "coco"  # coco | none | a checkpoint or state dict | an ssd-raw .onnx export
     train: TrainMode = "all"
+    other_classes: Literal["refuse", "new_head"] = (
+        "refuse"  # weights of other classes than the data's: refused, or a new class head
+    )
     input_size: int = 320  # SSD: the fixed square input; R-CNN family: the shorter side
     anchor_scales: tuple[float, float] | None = None  # SSD only: default-box scale range
     roi_samples: int | None = None  # R-CNN only: proposals per training image for the box head
