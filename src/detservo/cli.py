@@ -741,6 +741,13 @@ def export_cmd(
             "'proposals', else torchvision's 1000); fewer run faster.",
         ),
     ] = None,
+    sizes: Annotated[
+        Path | None,
+        typer.Option(
+            help="A dataset.yaml whose class sizes (m) the card takes instead of the "
+            "checkpoint's: sizes measured after training (same class names and order).",
+        ),
+    ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the card as JSON.")] = False,
     overwrite: Annotated[
         bool,
@@ -764,7 +771,7 @@ def export_cmd(
         raise DetservoError("--int8 needs --calib DIR (images to calibrate on)")
     check_outputs(out, overwrite, int8=int8)
     card = export_checkpoint(
-        checkpoint, out, samples=samples, proposals=proposals, overwrite=overwrite
+        checkpoint, out, samples=samples, proposals=proposals, overwrite=overwrite, sizes=sizes
     )
     cards = [card]
     if int8:
@@ -793,6 +800,14 @@ def export_cmd(
                 "change with detservo eval --model both",
                 err=json_out,
             )
+    unsized = [c["name"] for c in card["classes"] if c["width"] is None or c["height"] is None]
+    if unsized:
+        typer.echo(
+            f"note: no physical size for {', '.join(unsized)}: detection works, the servo "
+            "cannot triangulate these; add width/height (m) to the dataset.yaml and export "
+            "again with --sizes DATASET.yaml",
+            err=True,
+        )
 
 
 @app.command("predict")

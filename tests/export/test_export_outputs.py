@@ -85,3 +85,40 @@ def test_an_output_that_appears_during_the_export_is_kept_and_overwrite_replaces
     assert out.read_bytes() != b"the other writer's model"
     assert card["sha256"] == sha256_file(out)
     assert read_card(out.with_suffix(".json"))["sha256"] == card["sha256"]
+
+
+def test_sizes_measured_after_training_go_into_the_card_and_the_graph(
+    ssd_checkpoint, cli, tmp_path
+):
+    from detservo.datasets.toy import TOY_CLASSES
+    from detservo.export.runtime import OnnxModel
+
+    spec = tmp_path / "dataset.yaml"
+    lines = [
+        f"  - {{name: {n}, width: 0.{i + 1}, height: 0.0{i + 1}}}"
+        for i, n in enumerate(TOY_CLASSES)
+    ]
+    spec.write_text("name: toy\nclasses:\n" + "\n".join(lines) + "\n")
+    out = tmp_path / "sized.onnx"
+    r = cli("export", ssd_checkpoint, "--out", out, "--sizes", spec)
+    assert r.code == 0, r.err
+    expected = [
+        {"name": n, "width": 0.1 * (i + 1), "height": 0.01 * (i + 1)}
+        for i, n in enumerate(TOY_CLASSES)
+    ]
+    for got, want in zip(read_card(out.with_suffix(".json"))["classes"], expected, strict=True):
+        assert got["name"] == want["name"]
+        assert got["width"] == pytest.approx(want["width"])
+        assert got["height"] == pytest.approx(want["height"])
+    # the sealed copy in the graph agrees, so the runtime accepts the card
+    assert OnnxModel(out).card["classes"][2]["width"] == pytest.approx(0.3)
+    unsized = tmp_path / "unsized.yaml"
+    unsized.write_text("name: toy\nclasses:\n" + "".join(f"  - name: {n}\n" for n in TOY_CLASSES))
+    r = cli("export", ssd_checkpoint, "--out", tmp_path / "unsized.onnx", "--sizes", unsized)
+    assert r.code == 0 and "note: no physical size for " + ", ".join(TOY_CLASSES) in r.err
+    renamed = tmp_path / "renamed.yaml"
+    renamed.write_text(spec.read_text().replace(TOY_CLASSES[0], "cone"))
+    r = cli("export", ssd_checkpoint, "--out", tmp_path / "r.onnx", "--sizes", renamed)
+    assert r.code == 1 and len(r.error_lines) == 1
+    assert str(renamed) in r.err and "are not the model's" in r.err
+    assert not (tmp_path / "r.onnx").exists()

@@ -101,10 +101,30 @@ def graph_input_size(model, ck: dict[str, Any], frames: list[np.ndarray]) -> tup
     return int(np.floor(w0 * s)), int(np.floor(h0 * s))
 
 
-def build_card(ck, checkpoint, graph_kind, model, width, height, onnx_name) -> dict[str, Any]:
+def class_sizes_from(spec_path: str | Path, names: list[str]) -> list[dict[str, Any]]:
+    """The classes ``names`` with their physical sizes from the dataset spec ``spec_path``
+    (a ``dataset.yaml``), whose classes must be the same names in the same order."""
+    from detservo.datasets.spec import DatasetSpec
+
+    spec = DatasetSpec.load(Path(spec_path))
+    if spec.names != names:
+        raise DetservoError(
+            f"classes {spec.names} are not the model's {names} (same names, same order)",
+            where=spec_path,
+        )
+    return [{"name": c.name, "width": c.width, "height": c.height} for c in spec.classes]
+
+
+def build_card(
+    ck, checkpoint, graph_kind, model, width, height, onnx_name, sizes: str | Path | None = None
+) -> dict[str, Any]:
+    """The handoff card; class sizes from the checkpoint's dataset spec, or from the
+    ``dataset.yaml`` ``sizes`` when given (sizes measured after training)."""
     from detservo.training.registry import inference_proposals
 
     spec_classes = ck["spec"]["classes"]
+    if sizes is not None:
+        spec_classes = class_sizes_from(sizes, [c["name"] for c in spec_classes])
     classes = [
         {"name": c["name"], "width": c.get("width"), "height": c.get("height")}
         for c in spec_classes
@@ -256,8 +276,10 @@ def export_checkpoint(
     samples: str | Path | None = None,
     overwrite: bool = False,
     proposals: int | None = None,
+    sizes: str | Path | None = None,
 ) -> dict[str, Any]:
     """Export ``checkpoint`` to ``out`` (NAME.onnx) and its card NAME.json; returns the card.
+    ``sizes``: a ``dataset.yaml`` whose class sizes the card takes instead of the checkpoint's.
     Without ``overwrite`` an existing NAME.onnx or NAME.json is refused before any work.
     ``proposals`` (R-CNN only): the RPN proposals per image the graph keeps, in place of the
     checkpoint recipe's (:func:`~detservo.training.registry.set_inference_limits`)."""
@@ -273,7 +295,7 @@ def export_checkpoint(
     if graph_kind == "torchvision-full" and samples is None:
         frames = sample_frames(None, size=(model.transform.max_size, model.transform.min_size[-1]))
     width, height = graph_input_size(model, ck, frames)
-    card = build_card(ck, checkpoint, graph_kind, model, width, height, out.name)
+    card = build_card(ck, checkpoint, graph_kind, model, width, height, out.name, sizes)
     validate_robot_fields(card, where=checkpoint)
     with atomic_file(out, overwrite=overwrite) as tmp_onnx:
         trace_to_onnx(model, graph_kind, width, height, tmp_onnx)
