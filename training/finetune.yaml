@@ -1,25 +1,24 @@
-# Fine-tune the shipped fast tier (export/ssdlite-rcll.onnx: SSDlite 320, classes
-# workpiece, conveyor, slide, anchors 0.03-0.5) on new data of the same classes:
+# Fine-tune the shipped fast tier (export/ssdlite-rcll.onnx: SSDlite 320, anchors
+# 0.03-0.5, trained on RCLL renders) on a team's own images of other classes:
 #   detservo train --data DIR --recipe training/finetune.yaml \
-#     --weights export/ssdlite-rcll.onnx --out runs/NAME
-# These are the settings of the last step of the shipped model's lineage (the card's
-# provenance), which trained it 3 epochs on renders of the robot's level views. Training
-# from the .onnx file unfolds the BatchNorm statistics that export folded into the
-# convolutions (docs/TRAINING.md, Weights). A dataset with other classes needs --train
-# given explicitly (a new class head is trained). Reasons for the low rate: docs/TRAINING.md.
+#     --weights export/ssdlite-rcll.onnx --out runs/NAME [--epochs N]
+# The model's features and box regression are kept and a new class head is trained for
+# the dataset's classes; every layer trains, at the from-scratch rate. Training from the
+# .onnx file unfolds the BatchNorm statistics that export folded into the convolutions
+# (docs/TRAINING.md, Weights). Chosen on real robot-camera images (docs/TRAINING.md,
+# Fine-tuning the shipped model).
 model: ssdlite320_mobilenet_v3_large
 weights: export/ssdlite-rcll.onnx   # relative to the working folder (the repository root)
-train: all               # head | head+neck | all
+train: all               # head only reached a third of all layers' val mAP@0.5 at equal images
+other_classes: new_head  # a dataset of other classes gets a new class head
 input_size: 320          # the shipped model's input
 anchor_scales: [0.03, 0.5]  # the shipped model's anchors (a different range is refused)
-epochs: 3
+epochs: 30
 batch_size: 16
-# A twentieth of the from-scratch rate: on 50-200 images of a new domain every layer
-# trained at 0.003 loses the learnt features, at 0.0003 it keeps 93-94 % of the base
-# model's mAP@0.5 there (studies/pretrain_finetune.py).
-optimizer: {name: adamw, lr: 0.00015, weight_decay: 1.0e-4}
+# 0.003 over 0.001 and 0.00015: val mAP@0.5 0.146, 0.114, 0.017 after 2432 images seen
+optimizer: {name: adamw, lr: 0.003, weight_decay: 1.0e-4}
 schedule: {kind: cosine, warmup_iters: 50, warmup_factor: 0.001, min_lr_factor: 0.01}
-augment: augment-synth.yaml   # relative to this file
+augment: augment-real.yaml   # relative to this file; real frames need no added noise
 patience: 8
 precision: fp32          # on a 2-core CPU fp32 trains faster than bf16 autocast (fast.yaml)
 channels_last: true

@@ -312,12 +312,14 @@ def test_anchor_scales_travel_with_the_checkpoint(tiny, tmp_path):
 
 @pytest.mark.parametrize(
     "path",
-    sorted(p for p in RECIPES.glob("*.yaml") if not p.name.startswith("augment-")),
+    sorted(p for p in RECIPES.glob("*.yaml") if not p.name.startswith("augment-"))
+    + sorted((RECIPES.parent / "studies" / "configs" / "finetune-arms").glob("*.yaml")),
     ids=lambda p: p.name,
 )
 def test_shipped_training_recipes_load(path):
-    """Every model recipe under training/ parses with strict keys, names a registered
-    model and finds its augmentation recipe (the commands in the docs run them)."""
+    """Every model recipe under training/ and every fine-tuning arm of docs/TRAINING.md
+    parses with strict keys, names a registered model and finds its augmentation recipe
+    (the commands in the docs run them)."""
     r = load_recipe(path)
     assert r.model in available_models()
     assert Path(r.augment).exists()
