@@ -229,7 +229,7 @@ def _check_classes(
     source: str = "checkpoint",
 ) -> bool:
     """Whether the weights' classes ``theirs`` differ from the dataset's, so that a new
-    class head is trained; raises unless the recipe (``other_classes: new_head``) or an
+    class head is trained (:func:`without_class_head`); raises unless the recipe (``other_classes: new_head``) or an
     explicit ``--train`` asks for one."""
     if theirs == dataset.class_names:
         return False
@@ -244,13 +244,13 @@ def _check_classes(
 
 
 CLASS_HEAD_KEYS = ("classification_head", "roi_heads.box_predictor.cls_score")
-"""Parameter-name parts of the class scoring layers (SSD, RetinaNet, FCOS; Faster R-CNN)."""
+"""Parameter-name parts of the class head (SSD, RetinaNet, FCOS: every layer of the
+classification head; Faster R-CNN: the class scoring layer)."""
 
 
 def without_class_head(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    """``state`` less its class scoring layers: weights trained on other classes give the
-    features and the box regression, never the scores of classes that happen to share an
-    index."""
+    """``state`` less its class head: weights trained on other classes give the features
+    and the box regression, never the scores of classes that happen to share an index."""
     return {k: v for k, v in state.items() if not any(part in k for part in CLASS_HEAD_KEYS)}
 
 
