@@ -34,7 +34,7 @@ import numpy as np
 import torch
 
 from detservo.config import to_dict
-from detservo.datasets import load
+from detservo.datasets import Dataset, load
 from detservo.evaluation.metrics import evaluate
 from detservo.export.torch_model import load_torch_model
 from detservo.training.loop import train
@@ -76,10 +76,9 @@ def subset(src: Path, dst: Path, k: int, epoch_images: int, seed: int) -> None:
     )
 
 
-def score(checkpoint: Path, data: Path) -> dict:
-    """Darknet-style mAP and per-class AP at IoU 0.5 and 0.75 on ``data``'s test split."""
+def score(checkpoint: Path, ds: Dataset) -> dict:
+    """Darknet-style mAP and per-class AP at IoU 0.5 and 0.75 on ``ds``'s test split."""
     model, _ = load_torch_model(checkpoint, score_threshold=0.001, max_detections=100)
-    ds = load(data)
     preds = predict_split(model, ds["test"], torch.device("cpu"))
     m = evaluate(ds["test"], preds, ds.class_names)["darknet"]
     return {
@@ -150,6 +149,13 @@ def main() -> None:
     results_path = args.out / "results.json"
     results = json.loads(results_path.read_text()) if results_path.exists() else {"runs": {}}
     batch = load_recipe(FINETUNE).batch_size
+    results.update(
+        args={k: str(v) for k, v in vars(args).items()},
+        epoch_images=args.epoch_images,
+        images_seen=args.epoch_images // batch * batch * args.epochs,
+        batch_size=batch,
+        test_images=len(ds["test"]),
+    )
     for k_text in args.sizes:
         k = n_train if k_text == "all" else min(int(k_text), n_train)
         data = args.out / f"data-{k_text}"
@@ -170,17 +176,10 @@ def main() -> None:
                 "arm": arm,
                 "seconds": round(seconds, 1),
                 "recipe": to_dict(recipe),
-                **score(run / "weights" / "last.pt", args.data),
+                **score(run / "weights" / "last.pt", ds),
             }
             results["runs"][key] = row
             print(json.dumps({x: row[x] for x in ("images", "arm", "seconds", "map50", "map75")}))
-            results.update(
-                args={k: str(v) for k, v in vars(args).items()},
-                epoch_images=args.epoch_images,
-                images_seen=args.epoch_images // batch * batch * args.epochs,
-                batch_size=batch,
-                test_images=len(ds["test"]),
-            )
             results_path.write_text(json.dumps(results, indent=2))
     md = table(results, args.sizes, ds.class_names)
     (args.out / "results.md").write_text(md)

@@ -269,14 +269,13 @@ def data_split(
 
     Example: `detservo data split datasets/mine --val 0.1 --test 0.1 --seed 0`
     """
-    from detservo.datasets.split import folder_of, split_dataset
+    from detservo.datasets.split import split_dataset
 
     ds = split_dataset(dataset, val=val, test=test, seed=seed, by_folder=by_folder)
     typer.echo("split " + ", ".join(f"{k}: {len(v)} images" for k, v in ds.splits.items()))
     if by_folder:
         for name, split in ds.splits.items():
-            folders = sorted({folder_of(r) for r in split.images})
-            typer.echo(f"  {name}: {', '.join(folders)}")
+            typer.echo(f"  {name}: {', '.join(split.info['folders'])}")
         for name, split in ds.splits.items():
             held = {a["category_id"] for a in split.annotations}
             missing = [c for i, c in enumerate(ds.class_names) if i not in held]

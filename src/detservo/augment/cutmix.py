@@ -35,10 +35,8 @@ from albumentations.core.transforms_interface import DualTransform
 from albumentations.core.type_definitions import Targets
 
 from detservo.datasets.boxes import area
-from detservo.datasets.imageio import read_rgb
+from detservo.datasets.imageio import IMAGE_SUFFIXES, image_files, read_rgb
 from detservo.errors import DetservoError
-
-IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".webp")
 
 
 def visible_part(boxes: np.ndarray, rect: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -95,9 +93,7 @@ class ImageFolder:
             raise DetservoError("CutMix image folder not found", where=self.folder)
         if cache_size < 1:
             raise ValueError(f"cache_size must be >= 1, got {cache_size}")
-        self.paths = sorted(
-            p for p in self.folder.rglob("*") if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file()
-        )
+        self.paths = image_files(self.folder)
         if not self.paths:
             raise DetservoError(
                 f"no images ({', '.join(IMAGE_SUFFIXES)}) in the CutMix folder", where=self.folder

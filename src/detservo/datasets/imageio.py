@@ -45,6 +45,12 @@ MAX_PIXELS = 50_000_000
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".webp")
 
 
+def image_files(folder: Path, suffixes: tuple[str, ...] = IMAGE_SUFFIXES) -> list[Path]:
+    """The files below ``folder`` (at any depth) whose suffix is one of ``suffixes``
+    (case-insensitive), sorted."""
+    return sorted(p for p in folder.rglob("*") if p.suffix.lower() in suffixes and p.is_file())
+
+
 @dataclass(frozen=True)
 class ImageInfo:
     """What the file held before conversion to 8-bit RGB."""

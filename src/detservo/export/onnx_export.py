@@ -62,18 +62,15 @@ def sample_frames(
     return [img for _, img in list_images(source, limit=n)]
 
 
-IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".webp")
-
-
 def list_images(source: str | Path, limit: int | None = None):
     """(path, RGB image) of the images under ``source`` (a file or folder, sorted, recursive)."""
-    from detservo.datasets.imageio import read_rgb
+    from detservo.datasets.imageio import image_files, read_rgb
 
     source = Path(source)
     if source.is_file():
         paths = [source]
     elif source.is_dir():
-        paths = sorted(p for p in source.rglob("*") if p.suffix.lower() in IMAGE_SUFFIXES)
+        paths = image_files(source)
     else:
         raise DetservoError("image source not found", where=source)
     if not paths:

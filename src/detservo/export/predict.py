@@ -29,9 +29,9 @@ from pathlib import Path, PurePosixPath
 
 import cv2
 
+from detservo.datasets.imageio import IMAGE_SUFFIXES, image_files
 from detservo.errors import DetservoError
 
-IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".webp")
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm")
 
 
@@ -55,11 +55,7 @@ def _is_under(path: Path, folder: Path) -> bool:
 def _expand(source: Path, out: Path) -> list[tuple[Path, bool]]:
     """(path, is video) for one source argument; refuses what cannot be a source."""
     if source.is_dir():
-        paths = sorted(
-            p
-            for p in source.rglob("*")
-            if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file() and not _is_under(p, out)
-        )
+        paths = [p for p in image_files(source) if not _is_under(p, out)]
         if not paths:
             raise DetservoError("no images in folder", where=source)
         return [(p, False) for p in paths]

@@ -198,23 +198,27 @@ def init_weights(
     if str(recipe.weights).lower().endswith(".onnx"):
         return _init_from_onnx(model, recipe, dataset, explicit_train)
     ckpt = load_checkpoint(recipe.weights)
-    if ckpt.get("spec"):
-        theirs = [c["name"] for c in ckpt["spec"]["classes"]]
-        new_head = _check_classes(theirs, dataset, recipe, explicit_train, recipe.weights)
-    else:
-        new_head = False
+    new_head = bool(ckpt.get("spec")) and _check_classes(
+        [c["name"] for c in ckpt["spec"]["classes"]],
+        dataset,
+        recipe,
+        explicit_train,
+        recipe.weights,
+    )
     if ckpt.get("format") == FORMAT and ckpt.get("model_name") == recipe.model:
         _check_anchors((ckpt.get("recipe") or {}).get("anchor_scales"), recipe, recipe.weights)
-    state = model_state(ckpt)
-    copied, kept = _fit_state(model, without_class_head(state) if new_head else state)
+    copied, kept = _fit_state(model, model_state(ckpt), new_head)
     return f"{recipe.weights} ({len(copied)} tensors copied, {len(kept)} re-initialised)"
 
 
 def _fit_state(
-    model: torch.nn.Module, state: dict[str, torch.Tensor]
+    model: torch.nn.Module, state: dict[str, torch.Tensor], new_class_head: bool = False
 ) -> tuple[list[str], list[str]]:
     """``adapt_state_dict``, with an SSDlite backbone renamed first when ``model`` is an
-    R-CNN with an FPN body (:mod:`detservo.training.backbone_transfer`)."""
+    R-CNN with an FPN body (:mod:`detservo.training.backbone_transfer`), and without the
+    class head when ``new_class_head`` (:func:`without_class_head`)."""
+    if new_class_head:
+        state = without_class_head(state)
     if has_fpn_body(model):
         state = ssdlite_backbone_as_fpn_body(state, model) or state
     return adapt_state_dict(model, state)
@@ -229,8 +233,8 @@ def _check_classes(
     source: str = "checkpoint",
 ) -> bool:
     """Whether the weights' classes ``theirs`` differ from the dataset's, so that a new
-    class head is trained (:func:`without_class_head`); raises unless the recipe (``other_classes: new_head``) or an
-    explicit ``--train`` asks for one."""
+    class head is trained (:func:`without_class_head`); raises unless the recipe
+    (``other_classes: new_head``) or an explicit ``--train`` asks for one."""
     if theirs == dataset.class_names:
         return False
     if recipe.other_classes != "new_head" and not explicit_train:
@@ -305,8 +309,7 @@ def _init_from_onnx(
     split = dataset["train"]
     picks = np.unique(np.linspace(0, len(split) - 1, min(CALIBRATION_IMAGES, len(split))).round())
     report = unfold_onnx(source, where, [split.read_image(int(i)) for i in picks])
-    state = source.state_dict()
-    copied, kept = _fit_state(model, without_class_head(state) if new_head else state)
+    copied, kept = _fit_state(model, source.state_dict(), new_head)
     what = f"{source_name} backbone" if backbone_only else "tensors"
     return f"{where} ({report.describe()}; {len(copied)} {what} copied, {len(kept)} re-initialised)"
 

@@ -29,6 +29,7 @@ from pathlib import Path, PurePosixPath
 
 from detservo.datasets.boxes import xywh_to_xyxy, xyxy_to_cxcywhn
 from detservo.datasets.canonical import Dataset
+from detservo.datasets.imageio import image_files
 from detservo.datasets.source import (
     Source,
     SourceItem,
@@ -39,7 +40,7 @@ from detservo.datasets.source import (
 from detservo.errors import DetservoError
 
 SPLIT_KEYS = {"train": "train", "valid": "val", "test": "test"}
-IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
+DARKNET_IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")  # what darknet reads without OpenCV
 EXPORT_KEYS = {"train": "train", "val": "valid", "test": "test", "all": "train"}
 
 
@@ -165,12 +166,11 @@ def read_folder(root: Path) -> Source:
         names_path = candidates[0]
     names = read_names(names_path)
     base = root.resolve()
-    images = sorted(
-        p for p in root.rglob("*") if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file()
-    )
+    images = image_files(root, DARKNET_IMAGE_SUFFIXES)
     if not images:
         raise DetservoError(
-            f"no images ({', '.join(IMAGE_SUFFIXES)}) in this folder or below it", where=root
+            f"no images ({', '.join(DARKNET_IMAGE_SUFFIXES)}) in this folder or below it",
+            where=root,
         )
     source = Source("darknet", root, names, [])
     for image in images:

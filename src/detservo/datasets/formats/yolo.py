@@ -29,7 +29,7 @@ from detservo.config import parse_yaml
 from detservo.datasets.canonical import Dataset
 from detservo.datasets.checks import is_int
 from detservo.datasets.formats.darknet import label_lines, place
-from detservo.datasets.imageio import IMAGE_SUFFIXES
+from detservo.datasets.imageio import image_files
 from detservo.datasets.source import (
     Source,
     SourceItem,
@@ -142,7 +142,7 @@ def _images(root: Path, entry: str, split: str, yml: Path) -> list[tuple[Path, s
     """(image file, canonical name, where it is listed) of one split entry."""
     path = Path(entry) if Path(entry).is_absolute() else root / entry
     if path.is_dir():
-        files = sorted(p for p in path.rglob("*") if p.suffix.lower() in IMAGE_SUFFIXES)
+        files = image_files(path)
         return [(p, f"{split}/{p.relative_to(path).as_posix()}", str(p)) for p in files]
     if path.suffix == ".txt" and path.is_file():
         out = []
