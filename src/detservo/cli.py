@@ -747,6 +747,13 @@ def export_cmd(
             "checkpoint's: sizes measured after training (same class names and order).",
         ),
     ] = None,
+    box_voting: Annotated[
+        float | None,
+        typer.Option(
+            help="SSD only: average each kept box with the candidates of its class that "
+            "overlap it by this IoU (box voting; default: off).",
+        ),
+    ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the card as JSON.")] = False,
     overwrite: Annotated[
         bool,
@@ -770,7 +777,13 @@ def export_cmd(
         raise DetservoError("--int8 needs --calib DIR (images to calibrate on)")
     check_outputs(out, overwrite, int8=int8)
     card = export_checkpoint(
-        checkpoint, out, samples=samples, proposals=proposals, overwrite=overwrite, sizes=sizes
+        checkpoint,
+        out,
+        samples=samples,
+        proposals=proposals,
+        overwrite=overwrite,
+        sizes=sizes,
+        box_voting_iou=box_voting,
     )
     cards = [card]
     if int8:

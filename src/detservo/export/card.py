@@ -10,8 +10,9 @@ everything the robot needs to run the model and use its boxes:
   input size), ``mean`` / ``std`` (applied inside the graph), ``normalisation_in_graph``;
 - ``classes``: in id order, ``name`` and physical ``width`` / ``height`` (metres, or null);
 - ``postprocess``: ``score_threshold`` (robot default), ``nms_iou``, ``topk_candidates``,
-  ``max_detections`` (per image) and, for an R-CNN, ``rpn_proposals`` (per image, fixed in
-  the graph);
+  ``max_detections`` (per image), for an R-CNN ``rpn_proposals`` (per image, fixed in
+  the graph), for an SSD ``box_voting_iou`` (null: off; see
+  :func:`detservo.export.runtime.box_voting`);
 - ``eval``: the evaluation figures once measured (else null); ``speed``: the
   export-time speed comparison; ``provenance``: checkpoint, recipe, data hash.
 
@@ -65,6 +66,7 @@ POSTPROCESS_FIELDS = (
     "topk_candidates",
     "max_detections",
     "rpn_proposals",
+    "box_voting_iou",
 )
 SEAL_KEY = "detservo.card"
 REEXPORT = "re-export it: detservo export CHECKPOINT --out NAME.onnx --overwrite"
@@ -167,6 +169,8 @@ def validate_robot_fields(card: dict[str, Any], where: str | Path) -> None:
     for key in ("topk_candidates", "rpn_proposals"):
         if post.get(key) is not None:
             _integer(post, f"postprocess.{key}", key, where, " (or null)")
+    if post.get("box_voting_iou") is not None:
+        _number(post, "postprocess.box_voting_iou", "box_voting_iou", where, 0.0, high=1.0)
 
 
 def robot_fields(card: dict[str, Any]) -> dict[str, Any]:

@@ -113,10 +113,19 @@ def class_sizes_from(spec_path: str | Path, names: list[str]) -> list[dict[str, 
 
 
 def build_card(
-    ck, checkpoint, graph_kind, model, width, height, onnx_name, sizes: str | Path | None = None
+    ck,
+    checkpoint,
+    graph_kind,
+    model,
+    width,
+    height,
+    onnx_name,
+    sizes: str | Path | None = None,
+    box_voting_iou: float | None = None,
 ) -> dict[str, Any]:
     """The handoff card; class sizes from the checkpoint's dataset spec, or from the
-    ``dataset.yaml`` ``sizes`` when given (sizes measured after training)."""
+    ``dataset.yaml`` ``sizes`` when given (sizes measured after training);
+    ``box_voting_iou`` (SSD only) turns on box voting in the postprocessing."""
     from detservo.training.registry import inference_proposals
 
     spec_classes = ck["spec"]["classes"]
@@ -156,6 +165,7 @@ def build_card(
             "topk_candidates": int(getattr(model, "topk_candidates", 0)) or None,
             "max_detections": int(recipe.get("max_detections", 100)),
             "rpn_proposals": inference_proposals(model),
+            "box_voting_iou": box_voting_iou,
             "where": "numpy (detservo.export.runtime)"
             if graph_kind == "ssd-raw"
             else "in the graph",
@@ -224,6 +234,7 @@ def check_parity(model, onnx_path: Path, card: dict, frames: list[np.ndarray]):
     cap = card["postprocess"]["max_detections"]
     set_inference_limits(model, PARITY_FLOOR, cap)
     runtime = OnnxModel(onnx_path, card=card, score_threshold=PARITY_FLOOR)
+    runtime.box_voting_iou = None  # torch has no box voting: compared before it
     n = 0
     box = score = 0.0
     raw = None
@@ -274,8 +285,12 @@ def export_checkpoint(
     overwrite: bool = False,
     proposals: int | None = None,
     sizes: str | Path | None = None,
+    box_voting_iou: float | None = None,
 ) -> dict[str, Any]:
     """Export ``checkpoint`` to ``out`` (NAME.onnx) and its card NAME.json; returns the card.
+    ``box_voting_iou`` (SSD only): the card's postprocessing averages each kept box with
+    the candidates that overlap it by this IoU (:func:`~detservo.export.runtime.box_voting`);
+    the parity check compares torch with the ONNX model before voting.
     ``sizes``: a ``dataset.yaml`` whose class sizes the card takes instead of the checkpoint's.
     Without ``overwrite`` an existing NAME.onnx or NAME.json is refused before any work.
     ``proposals`` (R-CNN only): the RPN proposals per image the graph keeps, in place of the
@@ -289,10 +304,17 @@ def export_checkpoint(
     model, ck = load_torch_model(checkpoint, proposals=proposals)
     frames = sample_frames(samples)
     graph_kind = "ssd-raw" if is_ssd(model) else "torchvision-full"
+    if box_voting_iou is not None:
+        if graph_kind != "ssd-raw":
+            raise DetservoError("box voting applies to SSD models only", where=checkpoint)
+        if not 0 < box_voting_iou <= 1:
+            raise DetservoError(f"box voting IoU must be in (0, 1], got {box_voting_iou}")
     if graph_kind == "torchvision-full" and samples is None:
         frames = sample_frames(None, size=(model.transform.max_size, model.transform.min_size[-1]))
     width, height = graph_input_size(model, ck, frames)
-    card = build_card(ck, checkpoint, graph_kind, model, width, height, out.name, sizes)
+    card = build_card(
+        ck, checkpoint, graph_kind, model, width, height, out.name, sizes, box_voting_iou
+    )
     validate_robot_fields(card, where=checkpoint)
     with atomic_file(out, overwrite=overwrite) as tmp_onnx:
         trace_to_onnx(model, graph_kind, width, height, tmp_onnx)

@@ -78,6 +78,26 @@ def batched_nms(boxes, scores, labels, iou_threshold: float) -> np.ndarray:
     return idx[np.argsort(-scores[idx], kind="stable")]
 
 
+def box_voting(
+    kept: np.ndarray, boxes: np.ndarray, scores: np.ndarray, labels: np.ndarray, iou: float
+) -> np.ndarray:
+    """Each kept box (indices ``kept`` into ``boxes``) replaced by the score-weighted mean
+    of the candidates of its class that overlap it by IoU >= ``iou`` (itself included):
+
+        b_k <- sum_j s_j b_j / sum_j s_j,   j: label_j = label_k, IoU(b_k, b_j) >= iou
+
+    NMS keeps the single best-scoring box of a cluster; its neighbours are other
+    estimates of the same object's edges, and their weighted mean is a better one
+    (box voting, Gidaris and Komodakis 2015). Scores and the kept set are unchanged."""
+    voted = boxes[kept].copy()
+    for k, i in enumerate(kept):
+        same = np.flatnonzero(labels == labels[i])
+        near = same[box_iou_one(boxes[i], boxes[same]) >= iou]
+        w = scores[near]
+        voted[k] = (w[:, None] * boxes[near]).sum(0) / w.sum()
+    return voted
+
+
 def ssd_postprocess(
     boxes: np.ndarray,
     scores: np.ndarray,
@@ -85,11 +105,14 @@ def ssd_postprocess(
     nms_iou: float,
     topk: int,
     max_detections: int,
+    voting_iou: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """torchvision's SSD postprocessing on the raw graph's outputs.
 
     Per class c: the anchors with score > threshold, the top ``topk`` of them; then NMS
-    per class at ``nms_iou`` and the ``max_detections`` best over all classes.
+    per class at ``nms_iou`` and the ``max_detections`` best over all classes; with
+    ``voting_iou``, each kept box is then averaged with its class's candidates
+    (:func:`box_voting`).
     """
     all_boxes, all_scores, all_labels = [], [], []
     for c in range(scores.shape[1]):
@@ -104,7 +127,8 @@ def ssd_postprocess(
     s = np.concatenate(all_scores).astype(np.float64)
     lab = np.concatenate(all_labels)
     keep = batched_nms(b, s, lab, nms_iou)[:max_detections]
-    return b[keep], lab[keep], s[keep]
+    kept_boxes = b[keep] if voting_iou is None else box_voting(keep, b, s, lab, voting_iou)
+    return kept_boxes, lab[keep], s[keep]
 
 
 def session_options(threads: int | None):
@@ -176,6 +200,8 @@ class OnnxModel:
         self.nms_iou = float(post["nms_iou"])
         self.topk = int(post.get("topk_candidates") or 300)
         self.max_detections = int(post["max_detections"])
+        voting = post.get("box_voting_iou")
+        self.box_voting_iou = None if voting is None else float(voting)
         self.classes = list(self.card["classes"])
         self.threads = self.session.get_session_options().intra_op_num_threads
 
@@ -215,6 +241,7 @@ class OnnxModel:
                 self.nms_iou,
                 self.topk,
                 self.max_detections,
+                self.box_voting_iou,
             )
         else:
             boxes, labels, scores = outputs

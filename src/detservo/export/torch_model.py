@@ -37,6 +37,7 @@ def load_torch_model(
         int(ck["num_classes"]),
         int(ck["input_size"]),
         tuple(scales) if scales is not None else None,
+        input_width=recipe.get("input_width"),
     )
     _load_weights(model, model_state(ck), ck, checkpoint)
     model.eval()

@@ -47,6 +47,7 @@ from detservo.training.checkpoint import (
     save_checkpoint,
 )
 from detservo.training.data import DetectionDataset, check_split_for_training, collate
+from detservo.training.ema import WeightAverage
 from detservo.training.freeze import apply_freeze, batchnorm_layers, train_mode
 from detservo.training.plots import plot_curves, plot_samples
 from detservo.training.precision import autocast_dtype
@@ -71,8 +72,12 @@ METRIC_COLUMNS = (
     "map75",
     "coco_map50",
     "coco_map",
+    "raw_map50",
+    "raw_map75",
     "epoch_s",
 )
+"""``raw_map50`` / ``raw_map75``: with ``ema``, the val mAP of the trained weights themselves,
+beside the average's in ``map50`` / ``map75``."""
 
 
 @dataclass
@@ -119,6 +124,7 @@ RESUME_REASONS = {
     "train": "the frozen layers and the optimiser's parameters were set up for it",
     "batch_size": "the optimiser state, the data order and the step count were made at it",
     "input_size": "the model was built and trained at it",
+    "input_width": "the model was built and trained at it",
     "anchor_scales": "the box head was trained against those anchors",
     "optimizer": "the optimiser state was made with it",
     "schedule": "the learning rates so far followed it",
@@ -294,17 +300,17 @@ def _init_from_onnx(
     made_with = (card.get("provenance") or {}).get("recipe")
     if made_with is not None and not backbone_only:
         _check_anchors(made_with.get("anchor_scales"), recipe, where)
-    if card["input"]["width"] != card["input"]["height"]:
-        raise DetservoError("only square-input SSD exports can be trained from", where=where)
     # the source's own anchors: the unfolded graph is checked against the file's boxes
     anchor_scales = (
         (made_with or {}).get("anchor_scales") if backbone_only else recipe.anchor_scales
     )
+    width, height = int(card["input"]["width"]), int(card["input"]["height"])
     source = build_model(
         source_name,
         len(card["classes"]),
-        int(card["input"]["width"]),
+        height,
         tuple(anchor_scales) if anchor_scales else None,
+        input_width=width if width != height else None,
     )
     split = dataset["train"]
     picks = np.unique(np.linspace(0, len(split) - 1, min(CALIBRATION_IMAGES, len(split))).round())
@@ -406,7 +412,12 @@ class Trainer:
         random.seed(recipe.seed)
         np.random.seed(recipe.seed % 2**32)
         self.model = build_model(
-            recipe.model, len(self.names), recipe.input_size, recipe.anchor_scales
+            recipe.model,
+            len(self.names),
+            recipe.input_size,
+            recipe.anchor_scales,
+            input_width=recipe.input_width,
+            iou_loss=recipe.iou_loss,
         )
         set_inference_limits(
             self.model, recipe.val_score_threshold, recipe.max_detections, recipe.proposals
@@ -414,7 +425,7 @@ class Trainer:
         if recipe.roi_samples is not None:
             set_roi_samples(self.model, recipe.roi_samples)
         if checkpoint:
-            self.model.load_state_dict(checkpoint["model"])
+            self.model.load_state_dict(checkpoint.get("train_model", checkpoint["model"]))
             self.weights_note = f"resumed from {self.last_path}"
         else:
             self.weights_note = init_weights(self.model, recipe, self.dataset, explicit_train)
@@ -429,6 +440,11 @@ class Trainer:
             ids = [ctx.device.index] if ctx.device.type == "cuda" else None
             self.net = torch.nn.parallel.DistributedDataParallel(self.model, device_ids=ids)
         self.optimizer = _make_optimizer(self.model, recipe)
+        self.ema = None
+        if recipe.ema is not None:
+            self.ema = WeightAverage(self.model, recipe.ema.decay, recipe.ema.ramp_steps)
+            if checkpoint:
+                self.ema.model.load_state_dict(checkpoint["model"])
         self.amp_dtype = autocast_dtype(recipe.precision, ctx.device)
         self.scaler = torch.amp.GradScaler("cuda") if self.amp_dtype == torch.float16 else None
         self.generator = torch.Generator().manual_seed(recipe.seed)
@@ -592,8 +608,22 @@ class Trainer:
             }
         )
         return TrainResult(
-            self.out, best, self.history, self.model, self.best_epoch, self.validated
+            self.out, best, self.history, self.evaluated, self.best_epoch, self.validated
         )
+
+    @property
+    def evaluated(self) -> torch.nn.Module:
+        """The model that is validated, saved as ``model`` and exported: the moving average
+        of the weights when the recipe keeps one, else the trained weights themselves."""
+        return self.model if self.ema is None else self.ema.model
+
+    def _evaluated_frozen(self) -> list[torch.nn.Module]:
+        """:attr:`frozen`, as the same-named modules of :attr:`evaluated`."""
+        if self.ema is None:
+            return self.frozen
+        names = {id(m): n for n, m in self.model.named_modules()}
+        own = dict(self.ema.model.named_modules())
+        return [own[names[id(m)]] for m in self.frozen]
 
     def train_epoch(self, steps: int, total_steps: int) -> dict:
         """One pass over the training data (at most ``steps`` optimiser steps); the epoch's row."""
@@ -677,6 +707,8 @@ class Trainer:
         else:
             loss.backward()
             self.optimizer.step()
+        if self.ema is not None:
+            self.ema.update(self.model, self.step + 1)
         return value
 
     def recalibrate(self) -> None:
@@ -688,8 +720,12 @@ class Trainer:
             shuffle=True,
             generator=torch.Generator().manual_seed(recipe.seed * 1000 + self.epoch),
         )
-        recalibrate_batchnorm(self.model, loader, self.frozen, self.ctx.device, recipe.bn_batches)
-        distributed.sync_buffers(self.ctx, self.model)
+        models = [(self.model, self.frozen)]
+        if self.ema is not None:
+            models.append((self.ema.model, self._evaluated_frozen()))
+        for model, frozen in models:
+            recalibrate_batchnorm(model, loader, frozen, self.ctx.device, recipe.bn_batches)
+            distributed.sync_buffers(self.ctx, model)
 
     def validate(self, row: dict) -> list[dict]:
         """Rank 0: predict the val split, add darknet and COCO mAP to ``row``; returns the predictions."""
@@ -697,7 +733,7 @@ class Trainer:
         if not self.ctx.is_main or not self.validated:
             return []
         predictions = predict_split(
-            self.model,
+            self.evaluated,
             split,
             self.ctx.device,
             batch_size=self.recipe.batch_size,
@@ -710,6 +746,16 @@ class Trainer:
             coco_map50=metrics["coco"]["0.5"]["map"],
             coco_map=metrics["coco"]["0.5:0.95"]["map"],
         )
+        if self.ema is not None:
+            raw = predict_split(
+                self.model,
+                split,
+                self.ctx.device,
+                batch_size=self.recipe.batch_size,
+                autocast_dtype=self.amp_dtype,
+            )
+            raw_metrics = evaluate(split, raw, self.names)["darknet"]
+            row.update(raw_map50=raw_metrics["0.5"]["map"], raw_map75=raw_metrics["0.75"]["map"])
         return predictions
 
     def save(self, row: dict, improved: bool, predictions: list[dict]) -> None:
@@ -718,7 +764,7 @@ class Trainer:
             return
         recipe = self.recipe
         state = {
-            "model": self.model.state_dict(),
+            "model": self.evaluated.state_dict(),
             "model_name": recipe.model,
             "num_classes": len(self.names),
             "input_size": recipe.input_size,
@@ -734,6 +780,8 @@ class Trainer:
             "spec": self.dataset.spec.to_dict(),
             "annotations_hash": self.ann_hash,
         }
+        if self.ema is not None:
+            state["train_model"] = self.model.state_dict()
         save_checkpoint(self.last_path, state)
         if improved:
             save_checkpoint(self.out / "weights" / "best.pt", state)
@@ -819,8 +867,12 @@ class _Log:
         self.event({"event": "epoch", **row})
         path = self.out / "metrics.csv"
         new = not path.exists()
+        columns = METRIC_COLUMNS
+        if not new:  # a run resumed from an older version keeps its file's columns
+            with open(path, newline="", encoding="utf-8") as f:
+                columns = tuple(next(csv.reader(f), METRIC_COLUMNS))
         with open(path, "a", newline="", encoding="utf-8") as f:
-            writer = csv.DictWriter(f, fieldnames=METRIC_COLUMNS)
+            writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
             if new:
                 writer.writeheader()
-            writer.writerow({k: row.get(k, "") for k in METRIC_COLUMNS})
+            writer.writerow({k: row.get(k, "") for k in columns})

@@ -64,6 +64,21 @@ class ScheduleConfig:
 
 
 @dataclass(frozen=True)
+class EmaConfig:
+    """An exponential moving average of the weights (:mod:`detservo.training.ema`):
+    decay ``d`` ramped in over ``ramp_steps`` optimiser steps."""
+
+    decay: float = 0.999
+    ramp_steps: int = 200
+
+    def __post_init__(self):
+        if not 0 < self.decay < 1:
+            raise ValueError(f"ema decay must be in (0, 1), got {self.decay}")
+        if self.ramp_steps < 1:
+            raise ValueError(f"ema ramp_steps must be >= 1, got {self.ramp_steps}")
+
+
+@dataclass(frozen=True)
 class TrainRecipe:
     """Everything one training run needs besides the data (see training/README.md)."""
 
@@ -73,8 +88,13 @@ class TrainRecipe:
     other_classes: Literal["refuse", "new_head"] = (
         "refuse"  # weights of other classes than the data's: refused, or a new class head
     )
-    input_size: int = 320  # SSD: the fixed square input; R-CNN family: the shorter side
+    input_size: int = 320  # SSD: the fixed input's height; R-CNN family: the shorter side
+    input_width: int | None = None  # SSDlite only: the input's width (None: input_size)
     anchor_scales: tuple[float, float] | None = None  # SSD only: default-box scale range
+    iou_loss: Literal["none", "giou", "diou", "ciou"] = (
+        "none"  # SSD only: an IoU box loss beside smooth L1
+    )
+    ema: EmaConfig | None = None  # validate, keep and export a moving average of the weights
     roi_samples: int | None = None  # R-CNN only: proposals per training image for the box head
     proposals: int | None = None  # R-CNN only: RPN proposals per image at inference (1000)
     epochs: int = 10
@@ -107,6 +127,7 @@ class TrainRecipe:
             "epochs": 1,
             "batch_size": 1,
             "input_size": 1,
+            "input_width": 1,
             "patience": 1,
             "val_every": 1,
             "bn_batches": 0,

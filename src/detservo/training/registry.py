@@ -26,6 +26,7 @@ from torchvision.models.detection.anchor_utils import DefaultBoxGenerator
 from torchvision.models.detection.transform import GeneralizedRCNNTransform
 
 from detservo.errors import DetservoError
+from detservo.training.box_loss import with_iou_loss
 
 
 def available_models() -> list[str]:
@@ -41,13 +42,14 @@ MIN_SSDLITE_INPUT = 64
 (4 at 64 px; from the third map on, every map is 1 x 1 there)."""
 
 
-def _builder_kwargs(name: str, input_size: int) -> dict:
+def _builder_kwargs(name: str, input_size: int, input_width: int | None) -> dict:
     if name.startswith("ssdlite320"):
-        if input_size < MIN_SSDLITE_INPUT:
-            raise DetservoError(
-                f"{name} needs input_size >= {MIN_SSDLITE_INPUT} (square), got {input_size}"
-            )
+        for key, value in (("input_size", input_size), ("input_width", input_width)):
+            if value is not None and value < MIN_SSDLITE_INPUT:
+                raise DetservoError(f"{name} needs {key} >= {MIN_SSDLITE_INPUT}, got {value}")
         return {}
+    if input_width is not None:
+        raise DetservoError(f"input_width applies to SSDlite models only, not {name}")
     if name.startswith("ssd300"):
         if input_size != 300:
             raise DetservoError(f"{name} has a fixed 300 x 300 input; set input_size: 300")
@@ -61,8 +63,14 @@ def build_model(
     num_classes: int,
     input_size: int,
     anchor_scales: tuple[float, float] | None = None,
+    input_width: int | None = None,
+    iou_loss: str = "none",
 ) -> torch.nn.Module:
     """A randomly initialised detector for ``num_classes`` dataset classes (+ background).
+
+    SSDlite's fixed input is ``input_width`` x ``input_size`` (width x height; None:
+    square). ``iou_loss`` (SSD models only) adds an IoU box loss to smooth L1
+    (:mod:`detservo.training.box_loss`).
 
     ``anchor_scales = (s_min, s_max)`` (SSD models only) replaces the default boxes'
     scale range. For the m feature maps the anchor side at level k is
@@ -81,10 +89,12 @@ def build_model(
         weights=None,
         weights_backbone=None,
         num_classes=num_classes + 1,
-        **_builder_kwargs(name, input_size),
+        **_builder_kwargs(name, input_size, input_width),
     )
-    if name.startswith("ssdlite320") and input_size != 320:
-        _set_fixed_input(model, input_size)
+    if name.startswith("ssdlite320") and (input_size, input_width) not in ((320, None), (320, 320)):
+        _set_fixed_input(model, input_size, input_width or input_size)
+    if iou_loss != "none":
+        with_iou_loss(model, iou_loss)
     if hasattr(model, "rpn"):
         # torchvision's MobileNetV3 R-CNNs drop proposals under objectness 0.05. On a frame
         # where none passes, torch returns no detections but the exported graph fails
@@ -106,17 +116,29 @@ def build_model(
     return model
 
 
-def _set_fixed_input(model: torch.nn.Module, size: int) -> None:
-    """Run an SSD at a ``size`` x ``size`` input instead of its builder's fixed one.
+def _set_fixed_input(model: torch.nn.Module, height: int, width: int) -> None:
+    """Run an SSD at a ``width`` x ``height`` input instead of its builder's fixed one.
 
     torchvision hard-codes 320 x 320 in ``ssdlite320_mobilenet_v3_large``; only the
     transform knows it. The network is fully convolutional and the default boxes are
     laid out per feature map (relative to the input), so the weights' shapes do not
     change: a 320 model's weights load into a 512 one. Feature maps at input 512: 32,
-    16, 8, 4, 2, 1 cells (320: 20, 10, 5, 3, 2, 1)."""
+    16, 8, 4, 2, 1 cells (320: 20, 10, 5, 3, 2, 1).
+
+    A 4:3 input (e.g. 427 x 320) keeps a 640 x 480 frame's proportions: every box is
+    scaled by the same factor in x and y, where the square input halves widths but
+    shrinks heights by only 1.5. The default boxes are fractions of the input's width
+    and height (torchvision's ``DefaultBoxGenerator``), so on a 4:3 input a square
+    default box is 4:3 in pixels; the aspect-ratio variants (1:2, 2:1, 1:3, 3:1 of the
+    input) still cover the RCLL boxes."""
     t = model.transform
     model.transform = GeneralizedRCNNTransform(
-        size, size, t.image_mean, t.image_std, size_divisible=1, fixed_size=(size, size)
+        min(height, width),
+        max(height, width),
+        t.image_mean,
+        t.image_std,
+        size_divisible=1,
+        fixed_size=(width, height),  # torchvision's order: (width, height)
     )
 
 
