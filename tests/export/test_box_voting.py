@@ -2,6 +2,7 @@
 option that turns it on in the card."""
 
 import numpy as np
+import onnx
 import pytest
 
 from detservo.export.runtime import OnnxModel, box_voting, ssd_postprocess
@@ -80,3 +81,29 @@ def test_a_card_with_a_bad_voting_iou_is_refused(value):
     card["postprocess"]["box_voting_iou"] = value
     with pytest.raises(DetservoError, match="box_voting_iou"):
         validate_card(card, where="m.json")
+
+
+def test_a_model_sealed_before_box_voting_existed_still_loads(exported):
+    """An export whose seal has no ``box_voting_iou`` (the shipped model's) loads with
+    voting off; a card that adds voting to it is refused."""
+    import json
+
+    from detservo.errors import DetservoError
+    from detservo.export.card import SEAL_KEY, sha256_file
+    from detservo.export.onnx_export import add_metadata
+
+    path, _ = exported
+    meta = {p.key: p.value for p in onnx.load(str(path)).metadata_props}
+    seal = json.loads(meta[SEAL_KEY])
+    del seal["postprocess"]["box_voting_iou"]
+    add_metadata(path, {**meta, SEAL_KEY: json.dumps(seal)})
+    card_file = path.with_suffix(".json")
+    card = json.loads(card_file.read_text())
+    card["sha256"] = sha256_file(path)
+    del card["postprocess"]["box_voting_iou"]
+    card_file.write_text(json.dumps(card))
+    assert OnnxModel(path).box_voting_iou is None
+    card["postprocess"]["box_voting_iou"] = 0.6
+    card_file.write_text(json.dumps(card))
+    with pytest.raises(DetservoError, match="box_voting_iou is 0.6"):
+        OnnxModel(path)

@@ -68,6 +68,9 @@ POSTPROCESS_FIELDS = (
     "rpn_proposals",
     "box_voting_iou",
 )
+SEALED_LATER = ("box_voting_iou",)
+"""Postprocess fields added to the seal after the first exports; absent from an older
+seal, each reads as null (off)."""
 SEAL_KEY = "detservo.card"
 REEXPORT = "re-export it: detservo export CHECKPOINT --out NAME.onnx --overwrite"
 _MISSING = object()
@@ -260,6 +263,10 @@ def _check_seal(card: dict[str, Any], sealed: str, where) -> None:
         raise DetservoError(
             f"refused: the ONNX file's {SEAL_KEY} metadata is not a JSON object", where=where
         )
+    post = exported.get("postprocess")
+    if isinstance(post, dict):
+        for key in SEALED_LATER:  # a seal that predates the field: it was off
+            post.setdefault(key, None)
     diff = _first_difference(robot_fields(card), exported)
     if diff is not None:
         field, ours, theirs = diff
