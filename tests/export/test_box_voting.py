@@ -105,5 +105,5 @@ def test_a_model_sealed_before_box_voting_existed_still_loads(exported):
     assert OnnxModel(path).box_voting_iou is None
     card["postprocess"]["box_voting_iou"] = 0.6
     card_file.write_text(json.dumps(card))
-    with pytest.raises(DetservoError, match="box_voting_iou is 0.6"):
+    with pytest.raises(DetservoError, match=r"box_voting_iou is 0\.6"):
         OnnxModel(path)

@@ -19,16 +19,25 @@ from detservo.training.freeze import apply_freeze, train_mode
 from detservo.training.registry import build_model, set_roi_samples
 
 TIERS = (
-    ("ssdlite320_mobilenet_v3_large", 320, 8, None),
-    ("fasterrcnn_mobilenet_v3_large_fpn", 480, 4, None),
-    ("fasterrcnn_mobilenet_v3_large_fpn", 480, 4, 128),
+    ("ssdlite320_mobilenet_v3_large", 320, None, 8, None),
+    ("ssdlite320_mobilenet_v3_large", 320, 427, 8, None),
+    ("fasterrcnn_mobilenet_v3_large_fpn", 480, None, 4, None),
+    ("fasterrcnn_mobilenet_v3_large_fpn", 480, None, 4, 128),
 )
-"""(model, input size, batch, box-head RoIs per image or None for the model's own)."""
+"""(model, input size, SSDlite input width or None, batch, box-head RoIs per image or None
+for the model's own)."""
 
 
-def _step_fn(name: str, size: int, batch: int, dtype: torch.dtype | None, rois: int | None):
+def _step_fn(
+    name: str,
+    size: int,
+    width: int | None,
+    batch: int,
+    dtype: torch.dtype | None,
+    rois: int | None,
+):
     torch.manual_seed(0)
-    model = build_model(name, 3, size).to(memory_format=torch.channels_last)
+    model = build_model(name, 3, size, input_width=width).to(memory_format=torch.channels_last)
     if rois is not None:
         set_roi_samples(model, rois)
     frozen = apply_freeze(model, "all")
@@ -60,13 +69,16 @@ def run(quick: bool = False) -> list[PerfRow]:
     repeats = 2 if quick else 5
     rows = []
     tiers = TIERS[:1] if quick else TIERS
-    for name, size, batch, rois in tiers:
+    for name, size, width, batch, rois in tiers:
         for precision, dtype in (("fp32", None), ("bf16", torch.bfloat16)):
-            t = median_time(_step_fn(name, size, batch, dtype, rois), repeats=repeats, warmup=2)
+            step = _step_fn(name, size, width, batch, dtype, rois)
+            t = median_time(step, repeats=repeats, warmup=2)
             ips = batch / t
             label = f"{name} {precision}" + (f" {rois} RoIs" if rois is not None else "")
+            label += f" {width}x{size}" if width is not None else ""
+            shape = f"{width} x {size}" if width is not None else str(size)
             detail = (
-                f"batch {batch} of 640x480, input {size}, channels_last, median of {repeats} steps"
+                f"batch {batch} of 640x480, input {shape}, channels_last, median of {repeats} steps"
             )
             rows.append(
                 PerfRow("training", f"train step {label}", ips, "images/s", threads, detail)
