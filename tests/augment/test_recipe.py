@@ -20,12 +20,13 @@ from detservo.errors import ConfigError
 from .scenes import rectangles_scene
 
 ROOT = Path(__file__).resolve().parents[2]
-RECIPES = sorted((ROOT / "training").glob("augment-*.yaml"))
+SHIPPED = sorted((ROOT / "training").glob("augment-*.yaml"))
+RECIPES = SHIPPED + sorted((ROOT / "studies" / "configs").rglob("augment-*.yaml"))
 MEAN = (110.0, 100.0, 90.0)
 
 
 def test_the_shipped_recipes_are_there():
-    assert {p.name for p in RECIPES} >= {"augment-paper.yaml", "augment-synth.yaml"}
+    assert {p.name for p in SHIPPED} >= {"augment-paper.yaml", "augment-synth.yaml"}
 
 
 @pytest.mark.parametrize("path", RECIPES, ids=lambda p: p.name)
