@@ -1,10 +1,11 @@
-# The long run of the arms' winner: the shipped design with a moving average of the weights,
-# fine-tuned from the shipped model on new aimed and level-view renders (docs/TRAINING.md,
-# "Design comparison"; the data: datasets/long-pool there).
+# The long run of what won the design arms: the shipped design with the CIoU loss and a
+# moving average of the weights, fine-tuned from the shipped model on new aimed and
+# level-view renders (docs/TRAINING.md, "Design comparison", gives the data's commands).
 model: ssdlite320_mobilenet_v3_large
 weights: export/ssdlite-rcll.onnx
 train: all
 input_size: 320
+iou_loss: ciou
 ema: {decay: 0.995, ramp_steps: 100}
 anchor_scales: [0.03, 0.5]
 epochs: 4
