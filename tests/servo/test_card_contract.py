@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from detservo.errors import DetservoError
-from detservo.export.card import SEAL_KEY, read_card, robot_fields, sha256_file
+from detservo.export.card import SEAL_KEY, SEALED_LATER, read_card, robot_fields, sha256_file
 from detservo.servo.detector import Detector
 
 SHIPPED = Path(__file__).resolve().parents[2] / "export" / "ssdlite-rcll.onnx"
@@ -112,7 +112,10 @@ def test_the_shipped_model_carries_its_cards_robot_fields(shipped_copy):
     onnx_path, _, card = shipped_copy
     det = Detector(onnx_path, threads=1)
     meta = det.model.session.get_modelmeta().custom_metadata_map
-    assert json.loads(meta[SEAL_KEY]) == robot_fields(card)
+    sealed = json.loads(meta[SEAL_KEY])
+    for key in SEALED_LATER:  # fields an older export's seal may lack (they read as off)
+        sealed["postprocess"].setdefault(key, None)
+    assert sealed == robot_fields(card)
 
 
 def test_an_export_without_the_cards_copy_is_refused_with_how_to_re_export(shipped_copy):
