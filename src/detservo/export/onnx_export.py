@@ -301,14 +301,13 @@ def export_checkpoint(
 
     out = Path(out)
     check_outputs(out, overwrite)
+    if box_voting_iou is not None and not 0 < box_voting_iou <= 1:
+        raise DetservoError(f"box voting IoU must be in (0, 1], got {box_voting_iou}")
     model, ck = load_torch_model(checkpoint, proposals=proposals)
     frames = sample_frames(samples)
     graph_kind = "ssd-raw" if is_ssd(model) else "torchvision-full"
-    if box_voting_iou is not None:
-        if graph_kind != "ssd-raw":
-            raise DetservoError("box voting applies to SSD models only", where=checkpoint)
-        if not 0 < box_voting_iou <= 1:
-            raise DetservoError(f"box voting IoU must be in (0, 1], got {box_voting_iou}")
+    if box_voting_iou is not None and graph_kind != "ssd-raw":
+        raise DetservoError("box voting applies to SSD models only", where=checkpoint)
     if graph_kind == "torchvision-full" and samples is None:
         frames = sample_frames(None, size=(model.transform.max_size, model.transform.min_size[-1]))
     width, height = graph_input_size(model, ck, frames)

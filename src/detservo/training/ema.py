@@ -24,10 +24,7 @@ class WeightAverage:
     """The averaged copy ``self.model`` of a model, updated by :meth:`update`."""
 
     def __init__(self, model: torch.nn.Module, decay: float, ramp_steps: int):
-        if not 0 < decay < 1:
-            raise ValueError(f"ema decay must be in (0, 1), got {decay}")
-        if ramp_steps < 1:
-            raise ValueError(f"ema ramp_steps must be >= 1, got {ramp_steps}")
+        """``decay`` in (0, 1) and ``ramp_steps`` >= 1, as the recipe's ``ema`` checks them."""
         self.decay, self.ramp_steps = decay, ramp_steps
         self.model = copy.deepcopy(model).eval()
         for p in self.model.parameters():

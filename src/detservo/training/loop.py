@@ -35,7 +35,7 @@ import yaml
 from detservo.config import to_dict
 from detservo.datasets.canonical import Dataset, load
 from detservo.errors import ConfigError, DetservoError
-from detservo.evaluation.metrics import evaluate
+from detservo.evaluation.metrics import darknet_block, evaluate, group_by_class
 from detservo.training import distributed
 from detservo.training.backbone_transfer import has_fpn_body, ssdlite_backbone_as_fpn_body
 from detservo.training.batchnorm import recalibrate_batchnorm
@@ -732,13 +732,7 @@ class Trainer:
         split = self.val_split
         if not self.ctx.is_main or not self.validated:
             return []
-        predictions = predict_split(
-            self.evaluated,
-            split,
-            self.ctx.device,
-            batch_size=self.recipe.batch_size,
-            autocast_dtype=self.amp_dtype,
-        )
+        predictions = self._predict_val(self.evaluated)
         metrics = evaluate(split, predictions, self.names)
         row.update(
             map50=metrics["darknet"]["0.5"]["map"],
@@ -746,17 +740,20 @@ class Trainer:
             coco_map50=metrics["coco"]["0.5"]["map"],
             coco_map=metrics["coco"]["0.5:0.95"]["map"],
         )
-        if self.ema is not None:
-            raw = predict_split(
-                self.model,
-                split,
-                self.ctx.device,
-                batch_size=self.recipe.batch_size,
-                autocast_dtype=self.amp_dtype,
-            )
-            raw_metrics = evaluate(split, raw, self.names)["darknet"]
-            row.update(raw_map50=raw_metrics["0.5"]["map"], raw_map75=raw_metrics["0.75"]["map"])
+        if self.ema is not None:  # the trained weights too, darknet mAP only
+            gt, dets = group_by_class(split, self._predict_val(self.model), len(self.names))
+            raw = darknet_block(gt, dets, self.names)
+            row.update(raw_map50=raw["0.5"]["map"], raw_map75=raw["0.75"]["map"])
         return predictions
+
+    def _predict_val(self, model: torch.nn.Module) -> list[dict]:
+        return predict_split(
+            model,
+            self.val_split,
+            self.ctx.device,
+            batch_size=self.recipe.batch_size,
+            autocast_dtype=self.amp_dtype,
+        )
 
     def save(self, row: dict, improved: bool, predictions: list[dict]) -> None:
         """Rank 0: last.pt (and best.pt), the log rows, the curves and sample pictures."""

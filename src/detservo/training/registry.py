@@ -91,8 +91,9 @@ def build_model(
         num_classes=num_classes + 1,
         **_builder_kwargs(name, input_size, input_width),
     )
-    if name.startswith("ssdlite320") and (input_size, input_width) not in ((320, None), (320, 320)):
-        _set_fixed_input(model, input_size, input_width or input_size)
+    width = input_width or input_size
+    if name.startswith("ssdlite320") and (input_size, width) != (320, 320):
+        _set_fixed_input(model, input_size, width)
     if iou_loss != "none":
         with_iou_loss(model, iou_loss)
     if hasattr(model, "rpn"):
