@@ -1044,6 +1044,66 @@ def bench_cmd(
         typer.echo(f"wrote {p}")
 
 
+@app.command("calibrate")
+def calibrate_cmd(
+    model: Annotated[Path, typer.Option("--model", "-m", help="Exported model (.onnx).")],
+    attempts: Annotated[int, typer.Option(help="Simulated attempts to measure in.")] = 30,
+    seed: Annotated[int, typer.Option(help="First attempt draw (the bench draws 0 and 1).")] = 1000,
+    protocol: Annotated[str, typer.Option(help="paper-100, grasping-challenge or a YAML path.")] = (
+        "paper-100"
+    ),
+    max_depth: Annotated[
+        float, typer.Option(help="Pairs whose object is at most this far (m) count.")
+    ] = 0.35,
+    min_pairs: Annotated[int, typer.Option(help="Fewer pairs than this: class not measured.")] = 50,
+    class_: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--class", help="A class whose ratio the card takes (repeatable; default all)."
+        ),
+    ] = None,
+    out: Annotated[
+        Path | None, typer.Option(help="Folder for calibration.json and the PNG.")
+    ] = None,
+):
+    """Measure the model's box-width bias in the robot's own frames and write it into its card.
+
+    Runs simulated attempts with the model driving (uncalibrated), pairs each model box with
+    the object's true box, and writes per class the median width ratio over the pairs within
+    --max-depth into the card's `calibration` block. The robot's Detector then divides each
+    box's width by its class's ratio (`detservo eval` scores the raw boxes).
+
+    Example: `detservo calibrate --model export/ssdlite-rcll.onnx --out runs/calibrate`
+    """
+    _check_range("--attempts", attempts, 1)
+    _check_range("--max-depth", max_depth, 0)
+    _check_range("--min-pairs", min_pairs, 1)
+    _check_out(out)
+    from detservo.progress import make_progress
+    from detservo.sim.calibrate import calibrate
+
+    command = "detservo calibrate " + " ".join(sys.argv[2:])
+    with make_progress() as prog:
+        task_id = prog.add_task("calibrate", total=attempts)
+        block = calibrate(
+            model,
+            attempts,
+            seed,
+            protocol,
+            max_depth,
+            min_pairs,
+            out,
+            command,
+            on_attempt=lambda done, task, outcome: prog.update(task_id, completed=done),
+            classes=class_,
+        )
+    for name, r in block["measured"].items():
+        shown = "not measured" if r is None else f"{r:.4f}"
+        taken = "" if r is None or block["width_ratio"][name] is not None else ", not applied"
+        typer.echo(f"{name}: width ratio {shown} ({block['pairs'][name]} pairs{taken})")
+    typer.echo(f"wrote the calibration into {model.with_suffix('.json')}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console entry point: run the app, turning DetservoError into one line + exit 1."""
     try:

@@ -14,7 +14,13 @@ everything the robot needs to run the model and use its boxes:
   the graph), for an SSD ``box_voting_iou`` (null: off; see
   :func:`detservo.export.runtime.box_voting`);
 - ``eval``: the evaluation figures once measured (else null); ``speed``: the
-  export-time speed comparison; ``provenance``: checkpoint, recipe, data hash.
+  export-time speed comparison; ``provenance``: checkpoint, recipe, data hash;
+- ``calibration`` (optional, written by ``detservo calibrate``): per class name the
+  median ``width_ratio`` r = detected box width / true box width of this model in the
+  robot's own frames, with how it was measured. The robot's
+  :class:`~detservo.servo.detector.Detector` divides each box's width by its class's r
+  about the box centre (see :func:`width_ratios`); ``detservo eval`` scores the boxes
+  as the model gives them.
 
 **Checked when read** (:func:`validate_card`): every field the robot relies on, by type
 and range (sizes > 0 or null, thresholds in [0, 1], positive integer counts, the one
@@ -71,6 +77,9 @@ POSTPROCESS_FIELDS = (
 SEALED_LATER = ("box_voting_iou",)
 """Postprocess fields added to the seal after the first exports; absent from an older
 seal, each reads as null (off)."""
+WIDTH_RATIO_RANGE = (0.5, 2.0)
+"""A calibrated width ratio outside this range is refused: it would be a broken
+measurement, not a detector's bias."""
 SEAL_KEY = "detservo.card"
 REEXPORT = "re-export it: detservo export CHECKPOINT --out NAME.onnx --overwrite"
 _MISSING = object()
@@ -119,6 +128,36 @@ def validate_card(card: Any, where: str | Path) -> None:
     if not (isinstance(sha, str) and re.fullmatch(r"[0-9a-f]{64}", sha)):
         _bad("sha256", "64 lower-case hex digits", sha, where)
     validate_robot_fields(card, where)
+    if card.get("calibration") is not None:
+        validate_calibration(card, where)
+
+
+def validate_calibration(card: dict[str, Any], where: str | Path) -> None:
+    """``calibration.width_ratio``: an object whose keys are class names of the card and
+    whose values are numbers in :data:`WIDTH_RATIO_RANGE` or null (not measured)."""
+    block = _object(card, "calibration", where)
+    ratios = block.get("width_ratio", _MISSING)
+    if not isinstance(ratios, dict):
+        _bad("calibration.width_ratio", "an object {class name: ratio}", ratios, where)
+    names = [c.get("name") for c in card["classes"]]
+    lo, hi = WIDTH_RATIO_RANGE
+    for name, value in ratios.items():
+        if name not in names:
+            raise DetservoError(
+                f"card field calibration.width_ratio names class {name!r}, which the card "
+                f"does not have ({', '.join(map(str, names))})",
+                where=where,
+            )
+        if value is not None:
+            _number(ratios, f"calibration.width_ratio.{name}", name, where, lo, high=hi)
+
+
+def width_ratios(card: dict[str, Any]) -> list[float]:
+    """The calibrated width ratio of each class in id order; 1.0 (no correction) where
+    the card has no calibration or the class's ratio is null."""
+    block = card.get("calibration") or {}
+    ratios = block.get("width_ratio") or {}
+    return [float(ratios.get(c["name"]) or 1.0) for c in card["classes"]]
 
 
 def validate_robot_fields(card: dict[str, Any], where: str | Path) -> None:

@@ -10,7 +10,15 @@ sha256, class list, input size or preprocessing disagrees with the card, and is 
 boxes in the frame's own pixels (any frame size; the runtime resizes to the model's
 input and scales the boxes back), sorted by descending score. The pipeline is
 :class:`detservo.export.runtime.OnnxModel`, the same code ``detservo eval`` runs on an
-ONNX model, so both give the same detections.
+ONNX model, so both give the same detections, but for one step: where the card has a
+``calibration`` (``detservo calibrate``: the model's boxes of class k are r_k times as
+wide as the object in the robot's own frames, median over the close range), the
+Detector undoes that bias about each box's centre,
+
+    u1' = u_c - (u2 - u1) / (2 r_k),   u2' = u_c + (u2 - u1) / (2 r_k),   u_c = (u1 + u2) / 2,
+
+since the servo's depth is ``z = f W / w`` and a width r_k too wide puts the object
+a fraction 1 - 1/r_k nearer than it is. ``calibrated=False`` gives the raw boxes.
 """
 
 from __future__ import annotations
@@ -19,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from detservo.export.card import width_ratios
 from detservo.export.runtime import OnnxModel, RawDetections
 from detservo.servo.api import ObjectClass
 from detservo.servo.tracking import Detection
@@ -29,7 +38,7 @@ class Detector:
 
     ``colour``: the channel order of the frames it will get (OpenCV cameras: BGR).
     ``score_threshold``: default the card's. ``threads``: onnxruntime intra-op threads
-    (default all cores).
+    (default all cores). ``calibrated``: apply the card's width calibration (module doc).
     """
 
     def __init__(
@@ -39,6 +48,7 @@ class Detector:
         score_threshold: float | None = None,
         threads: int | None = None,
         card: str | Path | None = None,
+        calibrated: bool = True,
     ):
         if colour not in ("RGB", "BGR"):
             from detservo.errors import DetservoError
@@ -49,6 +59,8 @@ class Detector:
             onnx_path, card=card, threads=threads, score_threshold=score_threshold
         )
         self.card = self.model.card
+        ratios = width_ratios(self.card) if calibrated else [1.0] * len(self.card["classes"])
+        self.width_ratios = np.asarray(ratios, dtype=np.float64)
 
     @property
     def classes(self) -> list[ObjectClass]:
@@ -56,11 +68,23 @@ class Detector:
         return [ObjectClass(c["name"], c.get("width"), c.get("height")) for c in self.model.classes]
 
     def detect_raw(self, frame: np.ndarray, colour: str | None = None) -> RawDetections:
+        """The model's detections as ``detservo eval`` scores them (no calibration)."""
         return self.model(frame, colour or self.colour)
 
     def __call__(self, frame: np.ndarray, colour: str | None = None) -> list[Detection]:
         d = self.detect_raw(frame, colour)
+        boxes = narrow_boxes(d.boxes, d.class_ids, self.width_ratios)
         return [
             Detection(tuple(float(v) for v in box), int(c), float(s))
-            for box, c, s in zip(d.boxes, d.class_ids, d.scores, strict=True)
+            for box, c, s in zip(boxes, d.class_ids, d.scores, strict=True)
         ]
+
+
+def narrow_boxes(boxes, class_ids, ratios) -> np.ndarray:
+    """Boxes xyxy (N, 4) with each width divided by ``ratios[class_id]`` about the box
+    centre (module doc); heights unchanged."""
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4).copy()
+    r = np.asarray(ratios, dtype=np.float64)[np.asarray(class_ids, dtype=np.int64)]
+    centre, half = 0.5 * (b[:, 0] + b[:, 2]), 0.5 * (b[:, 2] - b[:, 0]) / r
+    b[:, 0], b[:, 2] = centre - half, centre + half
+    return b

@@ -137,14 +137,21 @@ def _detector(model, score: float | None = None):
 
 
 def detector_info(model, score: float | None = None) -> dict:
-    """What saw the frames, for results.json: the oracle, or the exported model and the
-    score threshold it ran at (``score``, else its card's)."""
+    """What saw the frames, for results.json: the oracle, or the exported model, the
+    score threshold it ran at (``score``, else its card's) and its card's width
+    calibration if it has one (what the servo's Detector applied)."""
     if model == "oracle":
         return {"model": "oracle"}
     from detservo.export.card import card_path, read_card
 
-    card_threshold = read_card(card_path(model))["postprocess"]["score_threshold"]
-    return {"model": str(model), "score_threshold": card_threshold if score is None else score}
+    card = read_card(card_path(model))
+    info = {
+        "model": str(model),
+        "score_threshold": card["postprocess"]["score_threshold"] if score is None else score,
+    }
+    if card.get("calibration") is not None:
+        info["width_ratio"] = card["calibration"]["width_ratio"]
+    return info
 
 
 @lru_cache(maxsize=8)
