@@ -1065,6 +1065,7 @@ def calibrate_cmd(
     out: Annotated[
         Path | None, typer.Option(help="Folder for calibration.json and the PNG.")
     ] = None,
+    robot: RobotOption = None,
 ):
     """Measure the model's box-width bias in the robot's own frames and write it into its card.
 
@@ -1096,6 +1097,7 @@ def calibrate_cmd(
             command,
             on_attempt=lambda done, task, outcome: prog.update(task_id, completed=done),
             classes=class_,
+            robot=robot,
         )
     for name, r in block["measured"].items():
         shown = "not measured" if r is None else f"{r:.4f}"

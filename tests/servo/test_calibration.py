@@ -13,7 +13,7 @@ import pytest
 from detservo.errors import DetservoError
 from detservo.export.card import read_card, width_ratios
 from detservo.servo.detector import Detector, narrow_boxes
-from detservo.sim.calibrate import BoxPair, frame_pairs, ratios_by_task
+from detservo.sim.calibrate import BoxPair, frame_pairs, ratios_by_task, spread
 from detservo.sim.calibrate import width_ratios as measured_ratios
 
 SHIPPED = Path(__file__).resolve().parents[2] / "export" / "ssdlite-rcll.onnx"
@@ -59,6 +59,16 @@ def test_frame_pairs_and_ratios_by_hand():
     assert got["workpiece"]["width_ratio"] == pytest.approx(1.075)  # median of 1.05, 1.10
     assert got["conveyor"] == {"pairs": 0, "width_ratio": None, "p10": None, "p90": None}
     assert got["slide"]["width_ratio"] is None
+
+
+def test_spread_takes_every_task_in_turn_and_never_repeats_an_attempt():
+    # (start, task): (0, 0), (1, 1), (1, 0), (2, 1); index = start * 2 + task
+    assert spread(4, starts=3, tasks=2) == [0, 3, 2, 5]
+    got = spread(100, starts=10, tasks=10)
+    assert sorted(got) == list(range(100))
+    assert [k % 10 for k in got[:30]] == list(range(10)) * 3  # tasks in turn
+    assert len({k // 10 for k in got[:10]}) == 10  # the first ten from ten starts
+    assert spread(5, starts=1, tasks=5) == [0, 1, 2, 3, 4]
 
 
 def test_ratios_by_task_by_hand():

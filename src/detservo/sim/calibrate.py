@@ -116,6 +116,13 @@ def width_ratios(
     return out
 
 
+def spread(n: int, starts: int, tasks: int) -> list[int]:
+    """Indices ``start * tasks + task`` of ``n`` attempts that take every task in turn,
+    each time from the next start: attempt ``k`` is task ``k mod T`` from start
+    ``(k div T + k mod T) mod S``, so ``n <= S T`` attempts never repeat one."""
+    return [((k // tasks + k % tasks) % starts) * tasks + k % tasks for k in range(n)]
+
+
 def record_pairs(
     model: str | Path,
     n_attempts: int,
@@ -123,11 +130,13 @@ def record_pairs(
     protocol: str = "paper-100",
     detector: Callable | None = None,
     on_attempt: Callable[[int, str, str], None] | None = None,
+    robot: str | None = None,
 ) -> list[BoxPair]:
     """Run ``n_attempts`` attempts of ``protocol`` (spread over its tasks) with the model
     driving and return every frame's :class:`BoxPair` list. ``detector``: the callable
     to drive with (default the model's uncalibrated :class:`~detservo.servo.detector.
-    Detector`); ``on_attempt(done, task, outcome)`` is called after each attempt."""
+    Detector`); ``on_attempt(done, task, outcome)`` is called after each attempt;
+    ``robot``: a robot YAML path or shipped name (default robotino)."""
     from detservo.servo.robot import load_robot
     from detservo.sim.bench import attempts, bench_config, load_protocol
     from detservo.sim.simulation import Simulation
@@ -136,22 +145,21 @@ def record_pairs(
     every = attempts(proto, seed=seed)
     if not 1 <= n_attempts <= len(every):
         raise DetservoError(f"--attempts must be between 1 and {len(every)}, got {n_attempts}")
-    step = len(every) / n_attempts
-    chosen = [every[int(k * step)] for k in range(n_attempts)]
+    chosen = [every[k] for k in spread(n_attempts, len(proto.starts), len(proto.tasks))]
     if detector is None:
         from detservo.servo.detector import Detector
 
         detector = Detector(model, colour="RGB", threads=1, calibrated=False)
     widths = [c.width for c in detector.classes]
-    robot = load_robot()
-    fx = float(robot.camera.K[0, 0])
+    robot_cfg = load_robot(robot)
+    fx = float(robot_cfg.camera.K[0, 0])
     pairs: list[BoxPair] = []
     for done, a in enumerate(chosen, 1):
         sim = Simulation(
             a.task,
             a.start,
             layout=proto.layout,
-            robot=robot,
+            robot=robot_cfg,
             cfg=bench_config(render=True),
             seed=a.seed,
             detector=detector,
@@ -183,6 +191,7 @@ def calibrate(
     command: str = "",
     on_attempt: Callable[[int, str, str], None] | None = None,
     classes: list[str] | None = None,
+    robot: str | None = None,
 ) -> dict:
     """Measure the model's width ratios (module doc), write them into its card's
     ``calibration`` block and return that block; with ``out``, also write
@@ -205,7 +214,7 @@ def calibrate(
             where=path,
         )
     applied = set(names if classes is None else classes)
-    pairs = record_pairs(model, n_attempts, seed, protocol, on_attempt=on_attempt)
+    pairs = record_pairs(model, n_attempts, seed, protocol, on_attempt=on_attempt, robot=robot)
     per_class = width_ratios(pairs, names, max_depth, min_pairs)
     block = {
         "width_ratio": {
@@ -216,6 +225,7 @@ def calibrate(
         "p10_p90": {n: [e["p10"], e["p90"]] for n, e in per_class.items()},
         "max_depth_m": max_depth,
         "protocol": protocol,
+        "robot": robot or "robotino",
         "attempts": n_attempts,
         "seed": seed,
         "command": command,
