@@ -1059,7 +1059,9 @@ def calibrate_cmd(
     class_: Annotated[
         list[str] | None,
         typer.Option(
-            "--class", help="A class whose ratio the card takes (repeatable; default all)."
+            "--class",
+            help="A class whose ratio the card takes (repeatable; default the robot's "
+            "workpiece class).",
         ),
     ] = None,
     out: Annotated[
@@ -1070,9 +1072,10 @@ def calibrate_cmd(
     """Measure the model's box-width bias in the robot's own frames and write it into its card.
 
     Runs simulated attempts with the model driving (uncalibrated), pairs each model box with
-    the object's true box, and writes per class the median width ratio over the pairs within
-    --max-depth into the card's `calibration` block. The robot's Detector then divides each
-    box's width by its class's ratio (`detservo eval` scores the raw boxes).
+    the object's true box, and writes the median width ratio over the pairs within
+    --max-depth into the card's `calibration` block, for the robot's workpiece class unless
+    --class names others (all are measured and printed). The robot's Detector then divides
+    each box's width by its class's ratio (`detservo eval` scores the raw boxes).
 
     Example: `detservo calibrate --model export/ssdlite-rcll.onnx --out runs/calibrate`
     """
@@ -1081,8 +1084,9 @@ def calibrate_cmd(
     _check_range("--min-pairs", min_pairs, 1)
     _check_out(out)
     from detservo.progress import make_progress
-    from detservo.sim.calibrate import calibrate
+    from detservo.sim.calibrate import calibrate, check_request
 
+    check_request(model, max_depth, min_pairs, class_, robot, protocol, attempts)
     command = "detservo calibrate " + " ".join(sys.argv[2:])
     with make_progress() as prog:
         task_id = prog.add_task("calibrate", total=attempts)

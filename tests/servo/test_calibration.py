@@ -156,11 +156,16 @@ def test_calibrate_cli_measures_writes_the_card_and_the_detector_applies_it(ship
     assert block["pairs"]["workpiece"] == len(close) >= 5
     assert block["width_ratio"]["workpiece"] == pytest.approx(np.median(close), abs=1e-4)
     assert 0.8 < block["width_ratio"]["workpiece"] < 1.25
+    # by default the card takes the robot's workpiece class only; the rest is reported
+    assert block["width_ratio"]["conveyor"] is None and block["width_ratio"]["slide"] is None
+    assert set(block["measured"]) == {"workpiece", "conveyor", "slide"}
+    assert block["measured"]["workpiece"] == block["width_ratio"]["workpiece"]
     for p in dump["pairs"]:  # each pair's ratio is its own boxes' widths
         b, t = p["box"], p["true_box"]
         assert p["width_ratio"] == pytest.approx((b[2] - b[0]) / (t[2] - t[0]))
     # the other fields of the card are kept as they were
-    assert {k: v for k, v in read_card(card_file).items() if k != "calibration"} == card
+    kept = {k: v for k, v in read_card(card_file).items() if k != "calibration"}
+    assert kept == {k: v for k, v in card.items() if k != "calibration"}
 
 
 def test_calibrate_cli_refuses_a_bad_range_before_any_work(shipped_copy, capsys):
@@ -169,4 +174,18 @@ def test_calibrate_cli_refuses_a_bad_range_before_any_work(shipped_copy, capsys)
     onnx_path, card_file, card = shipped_copy
     assert main(["calibrate", "--model", str(onnx_path), "--max-depth", "9"]) == 1
     assert "--max-depth must be in (0, 5] metres, got 9.0" in capsys.readouterr().err
+    assert main(["calibrate", "--model", str(onnx_path), "--attempts", "101"]) == 1
+    assert capsys.readouterr().err == "error: --attempts must be between 1 and 100, got 101\n"
     assert json.loads(card_file.read_text()) == card
+
+
+def test_calibrate_refuses_a_model_without_the_robots_workpiece_class(exported, capsys):
+    from detservo.cli import main
+
+    path, _ = exported  # classes disc, block, wedge
+    assert main(["calibrate", "--model", str(path)]) == 1
+    err = capsys.readouterr().err
+    assert "the robot's tracking.workpiece_class workpiece: not a class of the model" in err
+    assert "(disc, block, wedge)" in err and len(err.strip().splitlines()) == 1
+    assert main(["calibrate", "--model", str(path), "--class", "puck"]) == 1
+    assert "--class puck: not a class of the model" in capsys.readouterr().err

@@ -180,6 +180,45 @@ def record_pairs(
     return pairs
 
 
+def check_request(
+    model: str | Path,
+    max_depth: float,
+    min_pairs: int,
+    classes: list[str] | None = None,
+    robot: str | None = None,
+    protocol: str = "paper-100",
+    n_attempts: int = 1,
+) -> tuple[Path, dict, set[str]]:
+    """Refuse a calibration that cannot run, before any attempt: the card's path, the card
+    and the class names the card will take (:func:`calibrate`)."""
+    from detservo.export.card import card_path, read_card
+    from detservo.servo.robot import load_robot
+    from detservo.sim.bench import load_protocol
+
+    proto = load_protocol(protocol)
+    total = len(proto.starts) * len(proto.tasks)
+    if not 1 <= n_attempts <= total:
+        raise DetservoError(f"--attempts must be between 1 and {total}, got {n_attempts}")
+    if not 0 < max_depth <= 5:
+        raise DetservoError(f"--max-depth must be in (0, 5] metres, got {max_depth}")
+    if min_pairs < 1:
+        raise DetservoError(f"--min-pairs must be at least 1, got {min_pairs}")
+    path = card_path(model)
+    card = read_card(path)
+    names = [c["name"] for c in card["classes"]]
+    given = classes is not None
+    if not given:
+        classes = [load_robot(robot).tracking.workpiece_class]
+    unknown = sorted(set(classes) - set(names))
+    if unknown:
+        what = "--class" if given else "the robot's tracking.workpiece_class"
+        raise DetservoError(
+            f"{what} {', '.join(unknown)}: not a class of the model ({', '.join(names)})",
+            where=path,
+        )
+    return path, card, set(classes)
+
+
 def calibrate(
     model: str | Path,
     n_attempts: int = 30,
@@ -197,23 +236,14 @@ def calibrate(
     ``calibration`` block and return that block; with ``out``, also write
     ``calibration.json`` (the block, the ratios by task and every pair) and
     ``width_ratio.png``. ``classes``: the class names whose ratio the card takes
-    (default all); the others are measured and reported but get null there."""
-    from detservo.export.card import card_path, read_card, validate_card, write_card
+    (default the robot's ``tracking.workpiece_class``, the yaw-symmetric object); the
+    others are measured and reported but get null there."""
+    from detservo.export.card import validate_card, write_card
 
-    if not 0 < max_depth <= 5:
-        raise DetservoError(f"--max-depth must be in (0, 5] metres, got {max_depth}")
-    if min_pairs < 1:
-        raise DetservoError(f"--min-pairs must be at least 1, got {min_pairs}")
-    path = card_path(model)
-    card = read_card(path)
+    path, card, applied = check_request(
+        model, max_depth, min_pairs, classes, robot, protocol, n_attempts
+    )
     names = [c["name"] for c in card["classes"]]
-    unknown = sorted(set(classes or ()) - set(names))
-    if unknown:
-        raise DetservoError(
-            f"--class {', '.join(unknown)}: not a class of the model ({', '.join(names)})",
-            where=path,
-        )
-    applied = set(names if classes is None else classes)
     pairs = record_pairs(model, n_attempts, seed, protocol, on_attempt=on_attempt, robot=robot)
     per_class = width_ratios(pairs, names, max_depth, min_pairs)
     block = {
