@@ -288,13 +288,15 @@ def plot_width_ratios(pairs: list[BoxPair], names: list[str], block: dict, path:
     for k, (ax, name) in enumerate(zip(axes[0], names, strict=True)):
         own = [p for p in pairs if p.class_id == k]
         ax.scatter([p.range_m for p in own], [p.width_ratio for p in own], s=4, alpha=0.4)
-        r = block["width_ratio"][name]
+        r, taken = block["measured"][name], block["width_ratio"][name] is not None
         if r is not None:
-            ax.axhline(r, color="#d62728", lw=1, label=f"median to {block['max_depth_m']} m: {r}")
+            label = f"median to {block['max_depth_m']} m: {r}" + ("" if taken else " (not applied)")
+            ax.axhline(r, color="#d62728", lw=1, ls="-" if taken else ":", label=label)
             ax.legend(loc="upper right", fontsize=8)
         ax.axhline(1.0, color="k", lw=0.5)
         ax.axvline(block["max_depth_m"], color="#9e9e9e", lw=0.8, ls="--")
         ax.set(title=f"{name} ({block['pairs'][name]} pairs)", xlabel="range from true box (m)")
+        ax.set_xlim(0.0, 1.5)
         ax.set_ylim(0.7, 1.3)
     axes[0][0].set_ylabel("box width / true width")
     fig.tight_layout()
