@@ -4,7 +4,7 @@ The servo's depth comes from a box's width (``z = f W / w``, :mod:`detservo.geom
 triangulate`), so a model whose boxes of a class come out a ratio r too wide puts that
 object a fraction ``1 - 1/r`` nearer than it is: at r = 1.045 and 0.2 m that is 9 mm,
 about all a pick allows. A test split's widths do not tell r: it depends on the views
-and ranges the servo itself produces. :func:`measure_width_ratios` runs attempts of a
+and ranges the servo itself produces. :func:`record_pairs` runs attempts of a
 bench protocol in the simulator with the exported model driving, exactly as the bench
 runs them (rendered frames, the servo's own detector calls, its dithered fine-tune
 frames), and in every frame pairs each object the camera sees whole (the oracle's exact
@@ -17,10 +17,12 @@ are kept, and per class
 
     r = median over pairs of (b_u2 - b_u1) / (t_u2 - t_u1).
 
-A class with fewer than ``min_pairs`` pairs gets null (not measured). The attempts are
-drawn from ``seed`` on (the bench's own draws are 0 and 1; the default 1000 gives other
-start, navigation and placement noise), so the bench stays a fair judge of the result.
-The model drives uncalibrated while it is measured.
+A class with fewer than ``min_pairs`` pairs gets null (not measured). The attempts take
+every task of the protocol in turn (:func:`spread`) and are drawn from ``seed`` on (the
+bench's own draws are 0 and 1; the default 1000 gives other start, navigation and
+placement noise), so the bench stays a fair judge of the result. The model drives
+uncalibrated while it is measured. :func:`calibrate` writes the ratio of the robot's
+workpiece class (or of the classes asked for) into the card.
 """
 
 from __future__ import annotations
@@ -128,15 +130,13 @@ def record_pairs(
     n_attempts: int,
     seed: int = 1000,
     protocol: str = "paper-100",
-    detector: Callable | None = None,
     on_attempt: Callable[[int, str, str], None] | None = None,
     robot: str | None = None,
 ) -> list[BoxPair]:
-    """Run ``n_attempts`` attempts of ``protocol`` (spread over its tasks) with the model
-    driving and return every frame's :class:`BoxPair` list. ``detector``: the callable
-    to drive with (default the model's uncalibrated :class:`~detservo.servo.detector.
-    Detector`); ``on_attempt(done, task, outcome)`` is called after each attempt;
-    ``robot``: a robot YAML path or shipped name (default robotino)."""
+    """Run ``n_attempts`` attempts of ``protocol`` (spread over its tasks) with the model's
+    uncalibrated :class:`~detservo.servo.detector.Detector` driving and return every
+    frame's :class:`BoxPair` list. ``on_attempt(done, task, outcome)`` is called after
+    each attempt; ``robot``: a robot YAML path or shipped name (default robotino)."""
     from detservo.servo.robot import load_robot
     from detservo.sim.bench import attempts, bench_config, load_protocol
     from detservo.sim.simulation import Simulation
@@ -146,10 +146,9 @@ def record_pairs(
     if not 1 <= n_attempts <= len(every):
         raise DetservoError(f"--attempts must be between 1 and {len(every)}, got {n_attempts}")
     chosen = [every[k] for k in spread(n_attempts, len(proto.starts), len(proto.tasks))]
-    if detector is None:
-        from detservo.servo.detector import Detector
+    from detservo.servo.detector import Detector
 
-        detector = Detector(model, colour="RGB", threads=1, calibrated=False)
+    detector = Detector(model, colour="RGB", threads=1, calibrated=False)
     widths = [c.width for c in detector.classes]
     robot_cfg = load_robot(robot)
     fx = float(robot_cfg.camera.K[0, 0])
