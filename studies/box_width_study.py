@@ -33,18 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from detservo.datasets.imageio import read_rgb
-from detservo.export.runtime import box_iou_one, load_onnx_model
-
-
-def best_match(boxes, class_ids, true_box, class_id):
-    """The box of class ``class_id`` overlapping ``true_box`` (xyxy) most, IoU > 0.3."""
-    keep = np.asarray(class_ids) == class_id
-    if not keep.any():
-        return None
-    cand = np.asarray(boxes, dtype=np.float64)[keep]
-    ious = box_iou_one(np.asarray(true_box, dtype=np.float64), cand)
-    i = int(np.argmax(ious))
-    return cand[i] if ious[i] > 0.3 else None
+from detservo.export.runtime import load_onnx_model
+from detservo.sim.calibrate import best_match
 
 
 def zoom_crop(frame, box, min_side=160, factor=3.0):

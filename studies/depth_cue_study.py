@@ -31,12 +31,12 @@ import math
 from pathlib import Path
 
 import numpy as np
-from box_width_study import best_match  # this folder: the same box match
 
 from detservo.geometry.triangulate import triangulate
 from detservo.servo.robot import load_robot
 from detservo.sim.bench import _detector, bench_config, load_protocol
 from detservo.sim.bench import attempts as bench_attempts
+from detservo.sim.calibrate import best_match
 from detservo.sim.oracle import rigid_inverse
 from detservo.sim.simulation import Simulation
 

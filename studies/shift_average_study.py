@@ -24,12 +24,12 @@ import json
 from pathlib import Path
 
 import numpy as np
-from box_width_study import best_match  # this folder: the same box match
 
 from detservo.datasets.imageio import read_rgb
 from detservo.export.runtime import OnnxModel, box_iou_one
 from detservo.progress import track
 from detservo.servo.dither import DITHER_PATTERN, dither_offset, shift_frame
+from detservo.sim.calibrate import best_match
 
 WIDTH_BINS = ((0, 40), (40, 80), (80, None))  # px of the true box's width
 VARIANTS = ("plain", "mirror", "shift4", "mirror+shift4")

@@ -1083,6 +1083,7 @@ def calibrate_cmd(
     _check_range("--max-depth", max_depth, 0)
     _check_range("--min-pairs", min_pairs, 1)
     _check_out(out)
+    from detservo.export.card import card_path
     from detservo.progress import make_progress
     from detservo.sim.calibrate import calibrate, check_request
 
@@ -1107,7 +1108,7 @@ def calibrate_cmd(
         shown = "not measured" if r is None else f"{r:.4f}"
         taken = "" if r is None or block["width_ratio"][name] is not None else ", not applied"
         typer.echo(f"{name}: width ratio {shown} ({block['pairs'][name]} pairs{taken})")
-    typer.echo(f"wrote the calibration into {model.with_suffix('.json')}")
+    typer.echo(f"wrote the calibration into {card_path(model)}")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -4,8 +4,6 @@ applied by the robot's Detector. On a copy of the shipped model; needs no torch.
 from __future__ import annotations
 
 import json
-import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,19 +11,7 @@ import pytest
 from detservo.errors import DetservoError
 from detservo.export.card import read_card, width_ratios
 from detservo.servo.detector import Detector, narrow_boxes
-from detservo.sim.calibrate import BoxPair, frame_pairs, ratios_by_task, spread
-from detservo.sim.calibrate import width_ratios as measured_ratios
-
-SHIPPED = Path(__file__).resolve().parents[2] / "export" / "ssdlite-rcll.onnx"
-
-
-@pytest.fixture
-def shipped_copy(tmp_path):
-    onnx_path = tmp_path / SHIPPED.name
-    shutil.copy(SHIPPED, onnx_path)
-    shutil.copy(SHIPPED.with_suffix(".json"), onnx_path.with_suffix(".json"))
-    card_file = onnx_path.with_suffix(".json")
-    return onnx_path, card_file, json.loads(card_file.read_text())
+from detservo.sim.calibrate import BoxPair, frame_pairs, median_ratios, ratios_by_task, spread
 
 
 def test_narrow_boxes_by_hand():
@@ -54,7 +40,7 @@ def test_frame_pairs_and_ratios_by_hand():
     assert [(p.class_id, round(p.range_m, 6)) for p in pairs] == [(0, 0.2), (1, 0.6)]
     assert pairs[0].width_ratio == pytest.approx(1.05)
     more = [*pairs, BoxPair(0, (0, 0, 100, 10), (0, 0, 110, 10), 0.3)]  # ratio 1.10
-    got = measured_ratios(more, ["workpiece", "conveyor", "slide"], max_depth=0.35, min_pairs=2)
+    got = median_ratios(more, ["workpiece", "conveyor", "slide"], max_depth=0.35, min_pairs=2)
     assert got["workpiece"]["pairs"] == 2
     assert got["workpiece"]["width_ratio"] == pytest.approx(1.075)  # median of 1.05, 1.10
     assert got["conveyor"] == {"pairs": 0, "width_ratio": None, "p10": None, "p90": None}

@@ -5,8 +5,6 @@ edited after export. On a copy of the shipped model; needs no torch."""
 from __future__ import annotations
 
 import json
-import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,18 +12,6 @@ import pytest
 from detservo.errors import DetservoError
 from detservo.export.card import SEAL_KEY, SEALED_LATER, read_card, robot_fields, sha256_file
 from detservo.servo.detector import Detector
-
-SHIPPED = Path(__file__).resolve().parents[2] / "export" / "ssdlite-rcll.onnx"
-
-
-@pytest.fixture
-def shipped_copy(tmp_path):
-    """A private copy of the shipped ONNX file and its card: (onnx path, card path, card)."""
-    onnx_path = tmp_path / SHIPPED.name
-    shutil.copy(SHIPPED, onnx_path)
-    shutil.copy(SHIPPED.with_suffix(".json"), onnx_path.with_suffix(".json"))
-    card_file = onnx_path.with_suffix(".json")
-    return onnx_path, card_file, json.loads(card_file.read_text())
 
 
 def _set(card: dict, field: str, value) -> None:

@@ -81,11 +81,16 @@ def frame_pairs(detections, truths, widths, fx: float, task: str = "") -> list[B
         w_px = float(t[2] - t[0])
         if widths[cid] is None or w_px <= 0:
             continue
-        b = best_match(boxes, ids, t, int(cid)) if boxes else None
+        b = best_match(boxes, ids, t, int(cid))
         if b is not None:
             rng = fx * widths[cid] / w_px
             out.append(BoxPair(int(cid), tuple(map(float, t)), tuple(map(float, b)), rng, task))
     return out
+
+
+def close_pairs(pairs: list[BoxPair], class_id: int, max_depth: float) -> list[BoxPair]:
+    """The pairs of class ``class_id`` whose true box puts the object within ``max_depth``."""
+    return [p for p in pairs if p.class_id == class_id and p.range_m <= max_depth]
 
 
 def ratios_by_task(pairs: list[BoxPair], names: list[str], max_depth: float) -> dict:
@@ -93,7 +98,7 @@ def ratios_by_task(pairs: list[BoxPair], names: list[str], max_depth: float) -> 
     ratio; how far apart these lie says whether one ratio per class can serve all views."""
     out: dict[str, dict] = {}
     for k, name in enumerate(names):
-        close = [p for p in pairs if p.class_id == k and p.range_m <= max_depth]
+        close = close_pairs(pairs, k, max_depth)
         for task in sorted({p.task for p in close}):
             r = [p.width_ratio for p in close if p.task == task]
             entry = {"pairs": len(r), "width_ratio": round(float(np.median(r)), 4)}
@@ -101,14 +106,14 @@ def ratios_by_task(pairs: list[BoxPair], names: list[str], max_depth: float) -> 
     return out
 
 
-def width_ratios(
+def median_ratios(
     pairs: list[BoxPair], names: list[str], max_depth: float, min_pairs: int
 ) -> dict[str, dict]:
     """Per class name: ``pairs`` (within ``max_depth``), and the median ``width_ratio``
     with its 10th and 90th percentiles (None below ``min_pairs`` pairs)."""
     out = {}
     for k, name in enumerate(names):
-        r = np.array([p.width_ratio for p in pairs if p.class_id == k and p.range_m <= max_depth])
+        r = np.array([p.width_ratio for p in close_pairs(pairs, k, max_depth)])
         entry: dict = {"pairs": len(r), "width_ratio": None, "p10": None, "p90": None}
         if len(r) >= min_pairs:
             p10, p90 = np.percentile(r, [10, 90])
@@ -244,7 +249,7 @@ def calibrate(
     )
     names = [c["name"] for c in card["classes"]]
     pairs = record_pairs(model, n_attempts, seed, protocol, on_attempt=on_attempt, robot=robot)
-    per_class = width_ratios(pairs, names, max_depth, min_pairs)
+    per_class = median_ratios(pairs, names, max_depth, min_pairs)
     block = {
         "width_ratio": {
             n: e["width_ratio"] if n in applied else None for n, e in per_class.items()
