@@ -26,7 +26,11 @@ from torchvision.models.detection.anchor_utils import DefaultBoxGenerator
 from torchvision.models.detection.transform import GeneralizedRCNNTransform
 
 from detservo.errors import DetservoError
+from detservo.training import fcos_mobilenet
 from detservo.training.box_loss import with_iou_loss
+
+OWN_BUILDERS = {fcos_mobilenet.NAME: fcos_mobilenet.fcos_mobilenet_v3_large_fpn}
+"""Detectors torchvision has the parts of but no builder for (name -> builder)."""
 
 
 def available_models() -> list[str]:
@@ -34,7 +38,7 @@ def available_models() -> list[str]:
         m
         for m in torchvision.models.list_models(module=detection)
         if not m.startswith(("keypoint", "mask"))
-    ]
+    ] + sorted(OWN_BUILDERS)
 
 
 MIN_SSDLITE_INPUT = 64
@@ -84,13 +88,13 @@ def build_model(
         raise DetservoError(
             f"unknown model '{name}' (torchvision detection models: {', '.join(available_models())})"
         )
-    model = torchvision.models.get_model(
-        name,
-        weights=None,
-        weights_backbone=None,
-        num_classes=num_classes + 1,
-        **_builder_kwargs(name, input_size, input_width),
-    )
+    kwargs = _builder_kwargs(name, input_size, input_width)
+    if name in OWN_BUILDERS:
+        model = OWN_BUILDERS[name](num_classes + 1, **kwargs)
+    else:
+        model = torchvision.models.get_model(
+            name, weights=None, weights_backbone=None, num_classes=num_classes + 1, **kwargs
+        )
     width = input_width or input_size
     if name.startswith("ssdlite320") and (input_size, width) != (320, 320):
         _set_fixed_input(model, input_size, width)
@@ -198,6 +202,11 @@ def _rcnn_part(model: torch.nn.Module, part: str, setting: str) -> torch.nn.Modu
 
 def coco_state_dict(name: str) -> dict[str, torch.Tensor]:
     """torchvision's COCO weights for ``name`` (downloaded once into the torch hub cache)."""
+    if name in OWN_BUILDERS:
+        raise DetservoError(
+            f"{name} has no COCO weights; start it from an SSDlite export's backbone "
+            "(--weights MODEL.onnx) or from none"
+        )
     weights = torchvision.models.get_model_weights(name).DEFAULT
     filename = weights.url.rsplit("/", 1)[-1]
     target = Path(torch.hub.get_dir()) / "checkpoints" / filename
