@@ -1,24 +1,24 @@
-# Accurate tier: Faster R-CNN with a MobileNetV3-Large FPN backbone, started from the
-# shipped fast tier's backbone.
-#   detservo data synth --out datasets/rcll-synth --n 5000 --seed 0
-#   detservo train --data datasets/rcll-synth --recipe training/accurate.yaml \
-#     --weights export/ssdlite-rcll.onnx --out runs/accurate
-# The SSDlite export gives its MobileNetV3 blocks 0-12 and the C4 block's expansion,
-# depthwise and squeeze-excite layers (detservo.training.backbone_transfer); the halved
-# tail, the FPN, the RPN and the box head start random. Where a model hub is reachable,
-# --weights coco starts the whole detector from COCO weights instead (the paper's recipe).
-model: fasterrcnn_mobilenet_v3_large_fpn
+# Accurate tier: FCOS on SSDlite's MobileNetV3-Large (detservo.training.fcos_mobilenet):
+# an anchor-free head on a stride-8 to stride-64 pyramid, the 640 x 480 frame at
+# 427 x 320 (no squash), its backbone from the shipped fast tier, neck and head random.
+#   detservo data synth --out datasets/long-aimed --n 4000 --seed 5
+#   detservo data synth --config studies/configs/rcll-synth-level.yaml --out datasets/long-level --n 2000 --seed 6
+#   detservo data merge datasets/long-aimed datasets/long-level --out datasets/long-pool
+#   detservo train --data datasets/long-pool --recipe training/accurate.yaml --out runs/accurate
+# The SSDlite export gives every backbone tensor (the same reduced tail and BatchNorm).
+model: fcos_mobilenet_v3_large_fpn
 weights: export/ssdlite-rcll.onnx   # relative to the working folder (the repository root)
 train: all
-input_size: 480          # the shorter side: 640 x 480 frames keep their size
-roi_samples: 128         # torchvision's 512: a train step runs at 0.40 against 1.01 images/s (fp32, 2 cores)
-epochs: 1                # 78 minutes on 2 cores: test mAP@0.5 0.516, @0.75 0.249; more epochs on a faster machine (--epochs)
-batch_size: 4
-optimizer: {name: sgd, lr: 0.02, momentum: 0.9, weight_decay: 1.0e-4}
-schedule: {kind: cosine, warmup_iters: 100, warmup_factor: 0.001, min_lr_factor: 0.01}
-augment: augment-synth.yaml   # relative to this file
-patience: 6
-precision: fp32          # at 128 RoIs bf16 autocast trains at 0.47 images/s, fp32 at 1.01 (2 cores)
+input_size: 320          # the shorter side: 640 x 480 frames become 427 x 320
+ema: {decay: 0.995, ramp_steps: 100}
+epochs: 3                # 14,400 images, as the fast tier's step 8 saw
+batch_size: 16
+optimizer: {name: adamw, lr: 0.0005, weight_decay: 1.0e-4}
+schedule: {kind: cosine, warmup_iters: 50, warmup_factor: 0.001, min_lr_factor: 0.01}
+augment: augment-upright.yaml   # relative to this file
+patience: 8
+precision: fp32
 channels_last: true
 workers: 2
 seed: 0
+val_every: 1

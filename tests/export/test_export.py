@@ -225,8 +225,8 @@ def _rcnn_against_torch(checkpoint, onnx_path, score, seed, what):
 
 
 @pytest.mark.slow
-def test_accurate_tier_exports_with_parity_and_runs_on_any_frame_size(toy_ds, tmp_path):
-    """The accurate tier (Faster R-CNN, torchvision's whole graph in ONNX): export checks
+def test_an_rcnn_exports_with_parity_and_runs_on_any_frame_size(toy_ds, tmp_path):
+    """A Faster R-CNN (torchvision's whole graph in ONNX): export checks
     parity on seeded noise frames at the graph's 640 x 480, and the runtime's stretch and
     rescale give torch's detections on a frame of another size (320 x 240)."""
     import torch

@@ -1,4 +1,4 @@
-"""The fast tier's backbone as the accurate tier's start: SSDlite's MobileNetV3 in an FPN body."""
+"""SSDlite's MobileNetV3 in an FPN body: the fast tier's backbone as an R-CNN's start."""
 
 import json
 

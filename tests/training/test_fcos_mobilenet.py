@@ -8,25 +8,28 @@ import torch
 from detservo.datasets.canonical import load
 from detservo.errors import DetservoError
 from detservo.training.backbone_transfer import ssdlite_backbone_as_fpn_body
-from detservo.training.fcos_mobilenet import NAME, STRIDES
+from detservo.training.fcos_mobilenet import LITE_NAME, NAME, STRIDES
 from detservo.training.loop import init_weights, train
 from detservo.training.registry import adapt_state_dict, build_model, coco_state_dict
 from tests.training.test_backbone_transfer import SSD, _random_ssdlite
 from tests.training.test_training import recipe
 
+BOTH = pytest.mark.parametrize("name", [NAME, LITE_NAME])
 
-def _fcos_from(ssd, input_size=320):
+
+def _fcos_from(ssd, name, input_size=320):
     torch.manual_seed(1)
-    fcos = build_model(NAME, 3, input_size)
+    fcos = build_model(name, 3, input_size)
     copied, kept = adapt_state_dict(fcos, ssdlite_backbone_as_fpn_body(ssd.state_dict(), fcos))
     return fcos.eval(), copied, kept
 
 
-def test_an_ssdlite_backbone_fills_the_whole_body_and_computes_what_it_did():
+@BOTH
+def test_an_ssdlite_backbone_fills_the_whole_body_and_computes_what_it_did(name):
     """Same reduced tail and BatchNorm epsilon as SSDlite: every body tensor is copied, and
     the stride-32 tap is SSDlite's last backbone map, the stride-8 tap its block 6."""
     ssd = _random_ssdlite()
-    fcos, copied, kept = _fcos_from(ssd)
+    fcos, copied, kept = _fcos_from(ssd, name)
     assert not [k for k in kept if k.startswith("backbone.body.")]
     assert not [k for k in copied if not k.startswith("backbone.body.")]
     x = torch.randn(2, 3, 128, 192)
@@ -38,12 +41,13 @@ def test_an_ssdlite_backbone_fills_the_whole_body_and_computes_what_it_did():
     torch.testing.assert_close(taps["stride8"], stride8)
 
 
-@pytest.mark.parametrize("input_size", [320, 480])
-def test_every_level_places_its_points_at_its_stride(input_size):
+@BOTH
+@pytest.mark.parametrize("input_size", [240, 320, 480])
+def test_every_level_places_its_points_at_its_stride(name, input_size):
     """A 640 x 480 frame: each pyramid map is the padded input / s_l cells, and the points
     FCOS assigns boxes to are s_l apart and s_l wide (the assignment's size ranges are
     4 s_l to 8 s_l, so a wrong spacing would train each level on the wrong boxes)."""
-    fcos = build_model(NAME, 3, input_size).eval()
+    fcos = build_model(name, 3, input_size).eval()
     images, _ = fcos.transform([torch.rand(3, 480, 640)])
     with torch.no_grad():
         maps = list(fcos.backbone(images.tensors).values())
@@ -73,6 +77,23 @@ def test_there_are_no_coco_weights_for_it():
     with pytest.raises(DetservoError, match="no COCO weights") as info:
         coco_state_dict(NAME)
     assert "\n" not in str(info.value)
+
+
+def test_the_lite_towers_are_separable_and_the_rest_is_the_same():
+    """The lite model differs only in its two towers: per layer a depthwise 3 x 3 (9 c
+    weights) and a pointwise 1 x 1 (c^2 + c), against the dense 3 x 3's 9 c^2 + c."""
+    dense, lite = build_model(NAME, 3, 320), build_model(LITE_NAME, 3, 320)
+    c = dense.backbone.out_channels
+    towers = ("head.classification_head.conv.", "head.regression_head.conv.")
+    rest = {k: v.shape for k, v in dense.state_dict().items() if not k.startswith(towers)}
+    assert rest == {k: v.shape for k, v in lite.state_dict().items() if not k.startswith(towers)}
+    for tower in (lite.head.classification_head.conv, lite.head.regression_head.conv):
+        convs = [m for m in tower if isinstance(m, torch.nn.Conv2d)]
+        assert [m.groups for m in convs] == [c, 1] * (len(convs) // 2)
+        weights = sum(
+            m.weight.numel() + (m.bias.numel() if m.bias is not None else 0) for m in convs
+        )
+        assert weights == len(convs) // 2 * (9 * c + c * c + c)
 
 
 @pytest.mark.slow

@@ -40,6 +40,7 @@ from torchvision.models.detection.fcos import FCOS, FCOSHead
 from torchvision.ops.feature_pyramid_network import LastLevelMaxPool
 
 NAME = "fcos_mobilenet_v3_large_fpn"
+LITE_NAME = "fcoslite_mobilenet_v3_large_fpn"
 FPN_CHANNELS = 64
 HEAD_CONVS = 2
 TAPS = {"6": "stride8", "12": "stride16", "16": "stride32"}
@@ -47,6 +48,33 @@ TAPS = {"6": "stride8", "12": "stride16", "16": "stride32"}
 TAP_CHANNELS = [40, 112, 480]
 STRIDES = (8, 16, 32, 64)
 SSDLITE_MEAN_STD = ([0.5, 0.5, 0.5], [0.5, 0.5, 0.5])
+
+
+def separable_tower(channels: int, depth: int) -> torch.nn.Sequential:
+    """``depth`` times: 3 x 3 depthwise convolution, 1 x 1 pointwise, GroupNorm, ReLU.
+    Per point and layer c (9 + c) multiply-adds against the dense tower's 9 c^2."""
+    layers: list[torch.nn.Module] = []
+    for _ in range(depth):
+        layers += [
+            torch.nn.Conv2d(channels, channels, 3, padding=1, groups=channels, bias=False),
+            torch.nn.Conv2d(channels, channels, 1),
+            torch.nn.GroupNorm(32, channels),
+            torch.nn.ReLU(),
+        ]
+    for layer in layers:
+        if isinstance(layer, torch.nn.Conv2d):
+            torch.nn.init.normal_(layer.weight, std=0.01)
+            if layer.bias is not None:
+                torch.nn.init.zeros_(layer.bias)
+    return torch.nn.Sequential(*layers)
+
+
+def fcoslite_mobilenet_v3_large_fpn(num_classes: int, min_size: int, max_size: int) -> FCOS:
+    """:func:`fcos_mobilenet_v3_large_fpn` with separable towers (:func:`separable_tower`)."""
+    model = fcos_mobilenet_v3_large_fpn(num_classes, min_size, max_size)
+    model.head.classification_head.conv = separable_tower(FPN_CHANNELS, HEAD_CONVS)
+    model.head.regression_head.conv = separable_tower(FPN_CHANNELS, HEAD_CONVS)
+    return model
 
 
 def fcos_mobilenet_v3_large_fpn(num_classes: int, min_size: int, max_size: int) -> FCOS:

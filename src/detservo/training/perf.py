@@ -21,8 +21,7 @@ from detservo.training.registry import build_model, set_roi_samples
 TIERS = (
     ("ssdlite320_mobilenet_v3_large", 320, None, 8, None),
     ("ssdlite320_mobilenet_v3_large", 320, 427, 8, None),
-    ("fasterrcnn_mobilenet_v3_large_fpn", 480, None, 4, None),
-    ("fasterrcnn_mobilenet_v3_large_fpn", 480, None, 4, 128),
+    ("fcos_mobilenet_v3_large_fpn", 320, None, 8, None),
 )
 """(model, input size, SSDlite input width or None, batch, box-head RoIs per image or None
 for the model's own)."""

@@ -29,7 +29,10 @@ from detservo.errors import DetservoError
 from detservo.training import fcos_mobilenet
 from detservo.training.box_loss import with_iou_loss
 
-OWN_BUILDERS = {fcos_mobilenet.NAME: fcos_mobilenet.fcos_mobilenet_v3_large_fpn}
+OWN_BUILDERS = {
+    fcos_mobilenet.NAME: fcos_mobilenet.fcos_mobilenet_v3_large_fpn,
+    fcos_mobilenet.LITE_NAME: fcos_mobilenet.fcoslite_mobilenet_v3_large_fpn,
+}
 """Detectors torchvision has the parts of but no builder for (name -> builder)."""
 
 

@@ -10,7 +10,7 @@ epochs: 2
 batch_size: 16
 optimizer: {name: adamw, lr: 0.0005, weight_decay: 1.0e-4}
 schedule: {kind: cosine, warmup_iters: 50, warmup_factor: 0.001, min_lr_factor: 0.01}
-augment: augment-upright.yaml
+augment: ../../../training/augment-upright.yaml
 patience: 8
 precision: fp32
 channels_last: true

@@ -5,7 +5,7 @@
 # Chosen by reasoning about the renderer, not by a training comparison; the occlusion and
 # rotation probabilities are lowered for a CPU budget of about 25k images seen.
 name: synth-upright
-description: augment-synth without the quarter turns, for the design arms (4:3 inputs stay landscape)
+description: augment-synth without the quarter turns, for 4:3 inputs (they stay landscape)
 
 crop_and_pad:
   percent: [-0.15, 0.25]
