@@ -754,6 +754,13 @@ def export_cmd(
             "overlap it by this IoU (box voting; default: off).",
         ),
     ] = None,
+    score_threshold: Annotated[
+        float | None,
+        typer.Option(
+            help="The card's default score floor on the robot (default 0.25): the model's "
+            "operating point, e.g. its best-F1 score on val (`detservo eval`).",
+        ),
+    ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the card as JSON.")] = False,
     overwrite: Annotated[
         bool,
@@ -768,6 +775,7 @@ def export_cmd(
     Example: `detservo export runs/fast/weights/best.pt --out export/fast.onnx --samples datasets/rcll-synth/images`
     """
     _check_range("--proposals", proposals, 1)
+    _check_range("--score-threshold", score_threshold, 0.001, 0.999)
     _check_out(out, "file")
     import json
 
@@ -784,6 +792,7 @@ def export_cmd(
         overwrite=overwrite,
         sizes=sizes,
         box_voting_iou=box_voting,
+        score_threshold=score_threshold,
     )
     cards = [card]
     if int8:

@@ -305,3 +305,27 @@ def test_rcnn_export_keeps_the_proposal_count_it_was_given(toy_ds, tmp_path):
     assert card["postprocess"]["rpn_proposals"] == 20
     assert card["parity"]["detections_compared"] > 0
     assert card["parity"]["max_box_diff_px"] < 0.01
+
+
+def test_export_sets_the_robots_score_floor(ssd_checkpoint, exported, tmp_path, cli):
+    """``--score-threshold S``: the card's floor, the runtime's default; its detections are
+    those of the 0.25 export above S."""
+    from detservo.export.runtime import OnnxModel
+
+    out = tmp_path / "floor.onnx"
+    r = cli("export", ssd_checkpoint, "--out", out, "--score-threshold", 0.5)
+    assert r.code == 0, r.err
+    high, base = OnnxModel(out), OnnxModel(exported[0])
+    assert high.card["postprocess"]["score_threshold"] == 0.5 == high.score_threshold
+    assert base.card["postprocess"]["score_threshold"] == 0.25
+    base.score_threshold = 0.01  # untrained: its scores lie far below 0.25
+    frame = np.random.default_rng(3).integers(0, 256, (480, 640, 3), dtype=np.uint8)
+    everything = base(frame)
+    floor = float(np.quantile(everything.scores, 0.5))
+    high.score_threshold = floor
+    kept = high(frame)
+    assert 0 < len(kept) < len(everything)
+    np.testing.assert_allclose(kept.scores, everything.scores[everything.scores > floor])
+    r = cli("export", ssd_checkpoint, "--out", tmp_path / "bad.onnx", "--score-threshold", 1.5)
+    assert r.code == 1 and "--score-threshold must be in [0.001, 0.999]" in r.err
+    assert not (tmp_path / "bad.onnx").exists()

@@ -122,10 +122,12 @@ def build_card(
     onnx_name,
     sizes: str | Path | None = None,
     box_voting_iou: float | None = None,
+    score_threshold: float = ROBOT_SCORE_THRESHOLD,
 ) -> dict[str, Any]:
     """The handoff card; class sizes from the checkpoint's dataset spec, or from the
     ``dataset.yaml`` ``sizes`` when given (sizes measured after training);
-    ``box_voting_iou`` (SSD only) turns on box voting in the postprocessing."""
+    ``box_voting_iou`` (SSD only) turns on box voting in the postprocessing;
+    ``score_threshold`` is the robot's default score floor."""
     from detservo.training.registry import inference_proposals
 
     spec_classes = ck["spec"]["classes"]
@@ -160,7 +162,7 @@ def build_card(
         },
         "classes": classes,
         "postprocess": {
-            "score_threshold": ROBOT_SCORE_THRESHOLD,
+            "score_threshold": float(score_threshold),
             "nms_iou": float(nms),
             "topk_candidates": int(getattr(model, "topk_candidates", 0)) or None,
             "max_detections": int(recipe.get("max_detections", 100)),
@@ -286,8 +288,12 @@ def export_checkpoint(
     proposals: int | None = None,
     sizes: str | Path | None = None,
     box_voting_iou: float | None = None,
+    score_threshold: float | None = None,
 ) -> dict[str, Any]:
     """Export ``checkpoint`` to ``out`` (NAME.onnx) and its card NAME.json; returns the card.
+    ``score_threshold``: the card's default score floor on the robot (``postprocess``; None:
+    ``ROBOT_SCORE_THRESHOLD``); a model's own operating point, e.g. its best-F1 score on the val split (FCOS's sigmoid
+    scores sit higher than SSD's softmax ones).
     ``box_voting_iou`` (SSD only): the card's postprocessing averages each kept box with
     the candidates that overlap it by this IoU (:func:`~detservo.export.runtime.box_voting`);
     the parity check compares torch with the ONNX model before voting.
@@ -303,6 +309,10 @@ def export_checkpoint(
     check_outputs(out, overwrite)
     if box_voting_iou is not None and not 0 < box_voting_iou <= 1:
         raise DetservoError(f"box voting IoU must be in (0, 1], got {box_voting_iou}")
+    if score_threshold is None:
+        score_threshold = ROBOT_SCORE_THRESHOLD
+    if not 0 < score_threshold < 1:
+        raise DetservoError(f"the score threshold must be in (0, 1), got {score_threshold}")
     model, ck = load_torch_model(checkpoint, proposals=proposals)
     frames = sample_frames(samples)
     graph_kind = "ssd-raw" if is_ssd(model) else "torchvision-full"
@@ -312,7 +322,16 @@ def export_checkpoint(
         frames = sample_frames(None, size=(model.transform.max_size, model.transform.min_size[-1]))
     width, height = graph_input_size(model, ck, frames)
     card = build_card(
-        ck, checkpoint, graph_kind, model, width, height, out.name, sizes, box_voting_iou
+        ck,
+        checkpoint,
+        graph_kind,
+        model,
+        width,
+        height,
+        out.name,
+        sizes,
+        box_voting_iou,
+        score_threshold,
     )
     validate_robot_fields(card, where=checkpoint)
     with atomic_file(out, overwrite=overwrite) as tmp_onnx:
