@@ -55,6 +55,10 @@ RANGE_CASES = [
     (("predict", MISSING + ".jpg", "-m", "m.onnx", "--out", "o", "--threads", "0"), "--threads"),
     (("predict", MISSING + ".jpg", "-m", "m.onnx", "--out", "o", "--score", "-1"), "--score"),
     (("export", MISSING + ".pt", "--out", "e.onnx", "--proposals", "0"), "--proposals must"),
+    (
+        ("export", MISSING + ".pt", "--out", "e.onnx", "--score-threshold", "1"),
+        "--score-threshold must",
+    ),
 ]
 
 
