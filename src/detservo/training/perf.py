@@ -75,7 +75,13 @@ def run(quick: bool = False) -> list[PerfRow]:
             ips = batch / t
             label = f"{name} {precision}" + (f" {rois} RoIs" if rois is not None else "")
             label += f" {width}x{size}" if width is not None else ""
-            shape = f"{width} x {size}" if width is not None else str(size)
+            shape = (
+                f"{width} x {size}"
+                if width is not None
+                else str(size)
+                if name.startswith("ssd")
+                else f"shorter side {size}"
+            )
             detail = (
                 f"batch {batch} of 640x480, input {shape}, channels_last, median of {repeats} steps"
             )
