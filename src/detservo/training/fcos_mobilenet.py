@@ -23,9 +23,9 @@ tensor (:mod:`detservo.training.backbone_transfer`):
   (x - 0.5) / 0.5, and zero-padded to a multiple of 64 px.
 
 The channel width and the tower depth are fixed: at 64 channels and two convolutions per
-tower the whole detector (1.9 M parameters) runs in torch at 0.8 times SSDlite 320's
-speed on a 640 x 480 frame (2 threads); 96 channels cost another 25 %, four convolutions
-30 %.
+tower the whole detector (1.9 M parameters) ran in torch at 0.8 times SSDlite 320's speed
+on a 640 x 480 frame (2 threads, random weights, one timing); 96 channels at 0.77 times
+its own speed, four convolutions at 0.75.
 """
 
 from __future__ import annotations
