@@ -292,8 +292,8 @@ def export_checkpoint(
 ) -> dict[str, Any]:
     """Export ``checkpoint`` to ``out`` (NAME.onnx) and its card NAME.json; returns the card.
     ``score_threshold``: the card's default score floor on the robot (``postprocess``; None:
-    ``ROBOT_SCORE_THRESHOLD``); a model's own operating point, e.g. its best-F1 score on the val split (FCOS's sigmoid
-    scores sit higher than SSD's softmax ones).
+    ``ROBOT_SCORE_THRESHOLD``), a model's own operating point, e.g. its best-F1 score on
+    the val split (FCOS's sigmoid scores sit higher than SSD's softmax ones).
     ``box_voting_iou`` (SSD only): the card's postprocessing averages each kept box with
     the candidates that overlap it by this IoU (:func:`~detservo.export.runtime.box_voting`);
     the parity check compares torch with the ONNX model before voting.

@@ -22,6 +22,9 @@ tensor (:mod:`detservo.training.backbone_transfer`):
   640 x 480 frame at 320 becomes 427 x 320: no squash), normalised as SSDlite does,
   (x - 0.5) / 0.5, and zero-padded to a multiple of 64 px.
 
+``fcoslite_mobilenet_v3_large_fpn`` is the same detector with separable towers
+(:func:`separable_tower`), for a fast tier's budget.
+
 The channel width and the tower depth are fixed: at 64 channels and two convolutions per
 tower the whole detector (1.9 M parameters) ran in torch at 0.8 times SSDlite 320's speed
 on a 640 x 480 frame (2 threads, random weights, one timing); 96 channels at 0.77 times
