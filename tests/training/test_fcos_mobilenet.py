@@ -113,3 +113,8 @@ def test_it_trains_from_an_ssdlite_export_and_exports_with_parity(exported, toy_
     card = export_checkpoint(run / "weights" / "last.pt", tmp_path / "fcos.onnx")
     assert card["graph"] == "torchvision-full" and card["model_name"] == NAME
     assert card["parity"]["max_box_diff_px"] < 0.01
+    # its weights are not unfolded from the file (only ssd-raw graphs are): one line, early
+    again = recipe(model=NAME, input_size=96, weights=str(tmp_path / "fcos.onnx"), epochs=1)
+    with pytest.raises(DetservoError, match="only ssd-raw") as info:
+        init_weights(build_model(NAME, 3, 96), again, load(toy_ds), explicit_train=False)
+    assert "fcos.onnx" in str(info.value) and "\n" not in str(info.value)

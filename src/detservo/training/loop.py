@@ -286,6 +286,12 @@ def _init_from_onnx(
     if not Path(where).is_file():
         raise DetservoError("ONNX model not found", where=where)
     card = read_card(card_path(where))
+    if card.get("graph") != "ssd-raw":
+        raise DetservoError(
+            f"only ssd-raw (SSD / SSDlite) exports can be trained from, not "
+            f"{card.get('graph')!r}: start from the run's checkpoint (weights/last.pt)",
+            where=where,
+        )
     source_name = str(card.get("model_name"))
     backbone_only = source_name != recipe.model
     if backbone_only and not (source_name.startswith("ssdlite") and has_fpn_body(model)):
