@@ -122,12 +122,12 @@ def build_card(
     onnx_name,
     sizes: str | Path | None = None,
     box_voting_iou: float | None = None,
-    score_threshold: float = ROBOT_SCORE_THRESHOLD,
+    score_threshold: float | None = None,
 ) -> dict[str, Any]:
     """The handoff card; class sizes from the checkpoint's dataset spec, or from the
     ``dataset.yaml`` ``sizes`` when given (sizes measured after training);
     ``box_voting_iou`` (SSD only) turns on box voting in the postprocessing;
-    ``score_threshold`` is the robot's default score floor."""
+    ``score_threshold`` is the robot's default score floor (None: ``ROBOT_SCORE_THRESHOLD``)."""
     from detservo.training.registry import inference_proposals
 
     spec_classes = ck["spec"]["classes"]
@@ -162,7 +162,9 @@ def build_card(
         },
         "classes": classes,
         "postprocess": {
-            "score_threshold": float(score_threshold),
+            "score_threshold": float(
+                ROBOT_SCORE_THRESHOLD if score_threshold is None else score_threshold
+            ),
             "nms_iou": float(nms),
             "topk_candidates": int(getattr(model, "topk_candidates", 0)) or None,
             "max_detections": int(recipe.get("max_detections", 100)),
@@ -309,9 +311,7 @@ def export_checkpoint(
     check_outputs(out, overwrite)
     if box_voting_iou is not None and not 0 < box_voting_iou <= 1:
         raise DetservoError(f"box voting IoU must be in (0, 1], got {box_voting_iou}")
-    if score_threshold is None:
-        score_threshold = ROBOT_SCORE_THRESHOLD
-    if not 0 < score_threshold < 1:
+    if score_threshold is not None and not 0 < score_threshold < 1:
         raise DetservoError(f"the score threshold must be in (0, 1), got {score_threshold}")
     model, ck = load_torch_model(checkpoint, proposals=proposals)
     frames = sample_frames(samples)

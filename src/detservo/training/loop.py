@@ -280,18 +280,13 @@ def _init_from_onnx(
     """Weights from an exported ``ssd-raw`` model and its card
     (:mod:`detservo.training.onnx_weights`), BatchNorm re-estimated on training images."""
     from detservo.export.card import card_path, read_card
-    from detservo.training.onnx_weights import unfold_onnx
+    from detservo.training.onnx_weights import check_trainable, unfold_onnx
 
     where = recipe.weights
     if not Path(where).is_file():
         raise DetservoError("ONNX model not found", where=where)
     card = read_card(card_path(where))
-    if card.get("graph") != "ssd-raw":
-        raise DetservoError(
-            f"only ssd-raw (SSD / SSDlite) exports can be trained from, not "
-            f"{card.get('graph')!r}: start from the run's checkpoint (weights/last.pt)",
-            where=where,
-        )
+    check_trainable(card, where)  # before the card's input builds a model it cannot fill
     source_name = str(card.get("model_name"))
     backbone_only = source_name != recipe.model
     if backbone_only and not (source_name.startswith("ssdlite") and has_fpn_body(model)):

@@ -209,6 +209,21 @@ def graph_difference(graph: torch.nn.Module, runtime, x: torch.Tensor) -> tuple[
     return box_diff, score_diff
 
 
+def check_trainable(card: dict, where: str | Path) -> None:
+    """Refuse (one line naming ``where``) an export whose weights cannot be unfolded: a
+    graph other than ``ssd-raw``, or an INT8 model."""
+    if card.get("graph") != "ssd-raw":
+        raise DetservoError(
+            f"only ssd-raw (SSD / SSDlite) exports can be trained from, not "
+            f"{card.get('graph')!r}: start from the run's checkpoint (weights/last.pt)",
+            where=where,
+        )
+    if card.get("quantisation"):
+        raise DetservoError(
+            "an INT8 model cannot be trained from; use its fp32 export", where=where
+        )
+
+
 def unfold_onnx(
     model: torch.nn.Module, onnx_path: str | Path, frames: Sequence[np.ndarray]
 ) -> Unfolded:
@@ -220,15 +235,7 @@ def unfold_onnx(
 
     onnx_path = Path(onnx_path)
     runtime = OnnxModel(onnx_path, score_threshold=0.0)  # checks the file against its card
-    if runtime.graph != "ssd-raw":
-        raise DetservoError(
-            f"only ssd-raw (SSD / SSDlite) exports can be trained from, not {runtime.graph!r}",
-            where=onnx_path,
-        )
-    if runtime.card.get("quantisation"):
-        raise DetservoError(
-            "an INT8 model cannot be trained from; use its fp32 export", where=onnx_path
-        )
+    check_trainable(runtime.card, onnx_path)
     if not frames:
         raise DetservoError("no calibration images to unfold BatchNorm on", where=onnx_path)
     convolutions, folded = load_folded_weights(model, onnx_path)

@@ -16,15 +16,14 @@ import torch
 
 from detservo.perf import PerfRow, median_time
 from detservo.training.freeze import apply_freeze, train_mode
-from detservo.training.registry import build_model, set_roi_samples
+from detservo.training.registry import build_model
 
 TIERS = (
-    ("ssdlite320_mobilenet_v3_large", 320, None, 8, None),
-    ("ssdlite320_mobilenet_v3_large", 320, 427, 8, None),
-    ("fcos_mobilenet_v3_large_fpn", 320, None, 8, None),
+    ("ssdlite320_mobilenet_v3_large", 320, None, 8),
+    ("ssdlite320_mobilenet_v3_large", 320, 427, 8),
+    ("fcos_mobilenet_v3_large_fpn", 320, None, 8),
 )
-"""(model, input size, SSDlite input width or None, batch, box-head RoIs per image or None
-for the model's own)."""
+"""(model, input size, SSDlite input width or None, batch)."""
 
 
 def _step_fn(
@@ -33,12 +32,9 @@ def _step_fn(
     width: int | None,
     batch: int,
     dtype: torch.dtype | None,
-    rois: int | None,
 ):
     torch.manual_seed(0)
     model = build_model(name, 3, size, input_width=width).to(memory_format=torch.channels_last)
-    if rois is not None:
-        set_roi_samples(model, rois)
     frozen = apply_freeze(model, "all")
     train_mode(model, frozen)
     opt = torch.optim.SGD(model.parameters(), lr=1e-3, momentum=0.9)
@@ -68,20 +64,19 @@ def run(quick: bool = False) -> list[PerfRow]:
     repeats = 2 if quick else 5
     rows = []
     tiers = TIERS[:1] if quick else TIERS
-    for name, size, width, batch, rois in tiers:
+    for name, size, width, batch in tiers:
         for precision, dtype in (("fp32", None), ("bf16", torch.bfloat16)):
-            step = _step_fn(name, size, width, batch, dtype, rois)
+            step = _step_fn(name, size, width, batch, dtype)
             t = median_time(step, repeats=repeats, warmup=2)
             ips = batch / t
-            label = f"{name} {precision}" + (f" {rois} RoIs" if rois is not None else "")
+            label = f"{name} {precision}"
             label += f" {width}x{size}" if width is not None else ""
-            shape = (
-                f"{width} x {size}"
-                if width is not None
-                else str(size)
-                if name.startswith("ssd")
-                else f"shorter side {size}"
-            )
+            if width is not None:
+                shape = f"{width} x {size}"
+            elif name.startswith("ssd"):
+                shape = str(size)  # a square input
+            else:
+                shape = f"shorter side {size}"
             detail = (
                 f"batch {batch} of 640x480, input {shape}, channels_last, median of {repeats} steps"
             )
