@@ -7,6 +7,7 @@ import torch
 
 from detservo.datasets.canonical import load
 from detservo.errors import DetservoError
+from detservo.export.torch_model import load_torch_model
 from detservo.training.backbone_transfer import ssdlite_backbone_as_fpn_body
 from detservo.training.fcos_mobilenet import LITE_NAME, NAME, STRIDES
 from detservo.training.loop import init_weights, train
@@ -113,8 +114,22 @@ def test_it_trains_from_an_ssdlite_export_and_exports_with_parity(exported, toy_
     card = export_checkpoint(run / "weights" / "last.pt", tmp_path / "fcos.onnx")
     assert card["graph"] == "torchvision-full" and card["model_name"] == NAME
     assert card["parity"]["max_box_diff_px"] < 0.01
-    # its weights are not unfolded from the file (only ssd-raw graphs are): one line, early
+    # training on from the export: the whole model rebuilt, its BatchNorm unfolded, and the
+    # rebuilt network computes what the checkpoint's did (heads shared by the levels, GroupNorm)
     again = recipe(model=NAME, input_size=96, weights=str(tmp_path / "fcos.onnx"), epochs=1)
-    with pytest.raises(DetservoError, match="only ssd-raw") as info:
-        init_weights(build_model(NAME, 3, 96), again, load(toy_ds), explicit_train=False)
-    assert "fcos.onnx" in str(info.value) and "\n" not in str(info.value)
+    rebuilt = build_model(NAME, 3, 96)
+    note = init_weights(rebuilt, again, load(toy_ds), explicit_train=False)
+    assert "BatchNorm layers unfolded" in note and " 0 re-initialised" in note
+    original, _ = load_torch_model(run / "weights" / "last.pt")
+    x = torch.rand(1, 3, 96, 128) * 2 - 1  # a normalised input the statistics were not taken on
+    with torch.no_grad():
+        heads = [m.eval().head(list(m.eval().backbone(x).values())) for m in (original, rebuilt)]
+    for key in ("cls_logits", "bbox_regression", "bbox_ctrness"):
+        torch.testing.assert_close(heads[1][key], heads[0][key], atol=1e-4, rtol=1e-4)
+    norms = [k for k, m in original.named_modules() if isinstance(m, torch.nn.GroupNorm)]
+    assert len(norms) == 4
+    for k in norms:  # read from the Mul and Add after each InstanceNormalization
+        for p in ("weight", "bias"):
+            assert torch.equal(rebuilt.state_dict()[f"{k}.{p}"], original.state_dict()[f"{k}.{p}"])
+    w = "backbone.body.0.0.weight"  # the folded weight, not the checkpoint's: not a copy
+    assert not torch.allclose(original.state_dict()[w], rebuilt.state_dict()[w], atol=1e-3)

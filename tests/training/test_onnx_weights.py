@@ -11,7 +11,7 @@ from detservo.errors import DetservoError
 from detservo.export.graph import SSDRawGraph
 from detservo.export.torch_model import load_torch_model
 from detservo.training.loop import train
-from detservo.training.onnx_weights import module_path, unfold_onnx
+from detservo.training.onnx_weights import check_trainable, module_path, unfold_onnx
 from detservo.training.registry import build_model
 from tests.training.test_training import recipe
 
@@ -40,6 +40,15 @@ def test_module_path_follows_the_export_scopes():
         == "head.classification_head.module_list.3.1"
     )
     assert module_path("/backbone/extra.1/extra.1.0/extra.1.0.0/Conv") == "backbone.extra.1.0.0"
+    # torchvision-full: the detector inside FullGraph, a head called once per pyramid level
+    assert (
+        module_path("/model/head/regression_head/conv/conv.0_2/Conv", "model")
+        == "head.regression_head.conv.0"
+    )
+    assert (
+        module_path("/model/head/classification_head/cls_logits_3/Conv", "model")
+        == "head.classification_head.cls_logits"
+    )
 
 
 def test_unfolded_model_computes_what_the_checkpoint_does(exported, ssd_checkpoint, toy_ds):
@@ -108,6 +117,13 @@ def test_a_graph_of_another_shape_or_kind_is_refused(exported, toy_ds):
     card_file.write_text(json.dumps(card))
     with pytest.raises(DetservoError, match="INT8"):
         unfold_onnx(build_model(SSD, 3, 320), path, _frames(toy_ds, 2))
+
+
+def test_a_graph_kind_it_cannot_read_is_refused_in_one_line(tmp_path):
+    with pytest.raises(DetservoError, match="'yolo-raw' graph cannot be trained from") as info:
+        check_trainable({"graph": "yolo-raw"}, tmp_path / "m.onnx")
+    assert "m.onnx" in str(info.value) and "\n" not in str(info.value)
+    check_trainable({"graph": "torchvision-full"}, tmp_path / "m.onnx")
 
 
 def test_train_from_an_exported_model(exported, tiny, tmp_path):

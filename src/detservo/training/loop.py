@@ -277,8 +277,8 @@ def _check_anchors(theirs: list[float] | None, recipe: TrainRecipe, where) -> No
 def _init_from_onnx(
     model: torch.nn.Module, recipe: TrainRecipe, dataset: Dataset, explicit_train: bool
 ) -> str:
-    """Weights from an exported ``ssd-raw`` model and its card
-    (:mod:`detservo.training.onnx_weights`), BatchNorm re-estimated on training images."""
+    """Weights from an exported model and its card (:mod:`detservo.training.onnx_weights`),
+    BatchNorm re-estimated on training images."""
     from detservo.export.card import card_path, read_card
     from detservo.training.onnx_weights import check_trainable, unfold_onnx
 
@@ -286,7 +286,7 @@ def _init_from_onnx(
     if not Path(where).is_file():
         raise DetservoError("ONNX model not found", where=where)
     card = read_card(card_path(where))
-    check_trainable(card, where)  # before the card's input builds a model it cannot fill
+    check_trainable(card, where)  # before any model is built
     source_name = str(card.get("model_name"))
     backbone_only = source_name != recipe.model
     if backbone_only and not (source_name.startswith("ssdlite") and has_fpn_body(model)):
@@ -306,12 +306,12 @@ def _init_from_onnx(
         (made_with or {}).get("anchor_scales") if backbone_only else recipe.anchor_scales
     )
     width, height = int(card["input"]["width"]), int(card["input"]["height"])
-    source = build_model(
+    source = build_model(  # a torchvision-full graph's input is the resize of its shorter side
         source_name,
         len(card["classes"]),
         height,
         tuple(anchor_scales) if anchor_scales else None,
-        input_width=width if width != height else None,
+        input_width=width if width != height and card["graph"] == "ssd-raw" else None,
     )
     split = dataset["train"]
     picks = np.unique(np.linspace(0, len(split) - 1, min(CALIBRATION_IMAGES, len(split))).round())

@@ -1,4 +1,4 @@
-"""Training weights back out of an exported ``ssd-raw`` model: fine-tune a shipped ONNX file.
+"""Training weights back out of an exported model: fine-tune a shipped ONNX file.
 
 Export folds every BatchNorm into the convolution before it. For a convolution
 z = W x + b followed by BatchNorm with statistics (mu, s^2), scale g, shift beta and
@@ -19,14 +19,19 @@ batch itself the train-mode and eval-mode outputs are equal.
 
 Convolutions are matched to the torchvision module they were exported from by their
 ONNX node name (``/backbone/features.0/features.0.1/block/block.0/block.0.0/Conv`` is
-``backbone.features.0.1.block.0.0``), checked by shape; every parameter of the model must
-be given by the graph. The rebuilt model is then held to the ONNX file: its decoded boxes
-and class scores on the calibration images must match onnxruntime's.
+``backbone.features.0.1.block.0.0``), checked by shape; a module the graph calls more than
+once (a head shared by the pyramid levels: ``conv.0_1``, ``conv.0_2``) must hold one
+weight. GroupNorm (exported as InstanceNormalization, then a Mul by its scale and an Add
+of its shift) is read back from those constants. Every parameter of the model must be
+given by the graph. The rebuilt model is then held to the ONNX file on the calibration
+images: an ``ssd-raw`` graph's decoded boxes and class scores, a ``torchvision-full``
+graph's detections after its NMS, must match onnxruntime's.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import re
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -59,10 +64,20 @@ class Unfolded:
         )
 
 
-def module_path(node_name: str) -> str:
+REPEAT_SUFFIX = re.compile(r"_\d+$")
+"""The exporter's mark on the second and later calls of one module (``bbox_reg_2``)."""
+
+WRAPPER = {"ssd-raw": "", "torchvision-full": "model"}
+"""Scope of the detector inside each graph kind's traced module (``FullGraph.model``)."""
+
+
+def module_path(node_name: str, wrapper: str = "") -> str:
     """Torch module path of an exported node: each scope either names a child or extends
-    the previous scope's dotted name (``features.0`` -> ``features.0.1``)."""
-    scopes = [s for s in node_name.split("/")[:-1] if s]
+    the previous scope's dotted name (``features.0`` -> ``features.0.1``); a repeated
+    call's suffix is dropped, and so is the leading ``wrapper`` scope."""
+    scopes = [REPEAT_SUFFIX.sub("", s) for s in node_name.split("/")[:-1] if s]
+    if wrapper and scopes[:1] == [wrapper]:
+        scopes = scopes[1:]
     path: list[str] = []
     for s in scopes:
         if path and s.startswith(path[-1] + "."):
@@ -86,10 +101,20 @@ def _following_batchnorm(model: torch.nn.Module, conv_path: str):
     return None, None
 
 
-def _conv_tensors(graph, where: Path) -> list[tuple[str, np.ndarray, np.ndarray | None]]:
+def _constants(graph) -> dict[str, np.ndarray]:
+    """The graph's initializers by name, and the outputs of Identity nodes on them (the
+    exporter's way of sharing one constant between repeated calls)."""
     from onnx import numpy_helper
 
     init = {t.name: numpy_helper.to_array(t) for t in graph.initializer}
+    for node in graph.node:
+        if node.op_type == "Identity" and node.input[0] in init:
+            init[node.output[0]] = init[node.input[0]]
+    return init
+
+
+def _conv_tensors(graph, where: Path) -> list[tuple[str, np.ndarray, np.ndarray | None]]:
+    init = _constants(graph)
     convs = []
     for node in graph.node:
         if node.op_type != "Conv":
@@ -105,36 +130,94 @@ Folded = list[tuple[str, torch.nn.Module, torch.Tensor]]
 """(module path, BatchNorm layer, folded bias b') of every convolution export folded."""
 
 
-def load_folded_weights(model: torch.nn.Module, onnx_path: Path) -> tuple[int, Folded]:
-    """Copy every convolution's weight (and unfolded bias) of the graph into ``model``, with
+def _groupnorm_tensors(graph, where: Path) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(node name, scale, shift) of every exported GroupNorm: the constant factor of the
+    first Mul after its InstanceNormalization (through reshapes) and the constant term of
+    the Add after that Mul."""
+    init = _constants(graph)
+    consumers: dict[str, list] = {}
+    for node in graph.node:
+        for name in node.input:
+            consumers.setdefault(name, []).append(node)
+
+    def next_op(node, op_type):
+        while True:
+            after = consumers.get(node.output[0], [])
+            if len(after) != 1:
+                return None
+            node = after[0]
+            if node.op_type == op_type:
+                return node
+            if node.op_type != "Reshape":
+                return None
+
+    def constant(node):
+        found = [init[i] for i in node.input if i in init] if node is not None else []
+        return found[0].reshape(-1) if len(found) == 1 else None
+
+    norms = []
+    for node in graph.node:
+        if node.op_type != "InstanceNormalization":
+            continue
+        mul = next_op(node, "Mul")
+        add = next_op(mul, "Add") if mul is not None else None
+        scale, shift = constant(mul), constant(add)
+        if scale is None or shift is None:
+            raise DetservoError(
+                f"{node.name}: no constant scale and shift after it (not a GroupNorm)",
+                where=where,
+            )
+        norms.append((node.name, scale, shift))
+    return norms
+
+
+def load_folded_weights(
+    model: torch.nn.Module, onnx_path: Path, wrapper: str = ""
+) -> tuple[int, Folded]:
+    """Copy every convolution's weight (and unfolded bias) and every GroupNorm's scale and
+    shift of the graph into ``model`` (whose nodes sit under the scope ``wrapper``), with
     each folded BatchNorm set to the identity and the folded bias b' as its shift; returns
-    the number of convolutions and the folded layers."""
+    the number of distinct convolutions and the folded layers."""
     import onnx
 
     state = model.state_dict()
     given: set[str] = set()
     folded: Folded = []
-    convs = _conv_tensors(onnx.load(str(onnx_path)).graph, onnx_path)
-    for node_name, weight, bias in convs:
-        path = module_path(node_name)
+    graph = onnx.load(str(onnx_path)).graph
+
+    def submodule(node_name, kind):
+        path = module_path(node_name, wrapper)
         try:
-            conv = model.get_submodule(path)
+            module = model.get_submodule(path)
         except AttributeError:
-            conv = None
-        if not isinstance(conv, torch.nn.Conv2d):
+            module = None
+        if not isinstance(module, kind):
             raise DetservoError(
-                f"Conv node {node_name} maps to {path!r}, not a convolution of "
+                f"node {node_name} maps to {path!r}, not a {kind.__name__} of "
                 f"{type(model).__name__}",
                 where=onnx_path,
             )
-        if tuple(conv.weight.shape) != weight.shape:
+        return path, module
+
+    def put(key, value: np.ndarray, shape) -> None:
+        tensor = torch.from_numpy(value.copy())
+        if tuple(shape) != tuple(tensor.shape):
             raise DetservoError(
-                f"{path}: weight shape {weight.shape} in the graph, {tuple(conv.weight.shape)} "
-                "in the model (another class count or architecture?)",
+                f"{key} shape {tuple(tensor.shape)} in the graph, {tuple(shape)} in the model "
+                "(another class count or architecture?)",
                 where=onnx_path,
             )
-        state[f"{path}.weight"] = torch.from_numpy(weight.copy())
-        given.add(f"{path}.weight")
+        if key in given and not torch.equal(state[key], tensor):
+            raise DetservoError(f"{key}: two calls hold different values", where=onnx_path)
+        state[key] = tensor
+        given.add(key)
+
+    convolutions = set()
+    for node_name, weight, bias in _conv_tensors(graph, onnx_path):
+        path, conv = submodule(node_name, torch.nn.Conv2d)
+        repeat = f"{path}.weight" in given
+        put(f"{path}.weight", weight, conv.weight.shape)
+        convolutions.add(path)
         bn, bn_path = _following_batchnorm(model, path)
         b = torch.from_numpy(bias.copy()) if bias is not None else torch.zeros(weight.shape[0])
         if bn is not None:
@@ -142,6 +225,8 @@ def load_folded_weights(model: torch.nn.Module, onnx_path: Path) -> tuple[int, F
                 raise DetservoError(
                     f"{path}: a biased convolution before BatchNorm", where=onnx_path
                 )
+            if repeat:
+                raise DetservoError(f"{path}: a folded BatchNorm called twice", where=onnx_path)
             folded.append((bn_path, bn, b))
             # identity (mean 0, variance 1 - e, scale 1) with shift b': the folded network
             state[f"{bn_path}.weight"] = torch.ones_like(b)
@@ -150,10 +235,13 @@ def load_folded_weights(model: torch.nn.Module, onnx_path: Path) -> tuple[int, F
             state[f"{bn_path}.running_var"] = torch.full_like(b, 1.0 - bn.eps)
             given.update(f"{bn_path}.{k}" for k in ("weight", "bias"))
         elif conv.bias is not None:
-            state[f"{path}.bias"] = b
-            given.add(f"{path}.bias")
+            put(f"{path}.bias", b.numpy(), conv.bias.shape)
         elif bias is not None and np.any(bias != 0):
             raise DetservoError(f"{path}: the graph has a bias the model lacks", where=onnx_path)
+    for node_name, scale, shift in _groupnorm_tensors(graph, onnx_path):
+        path, norm = submodule(node_name, torch.nn.GroupNorm)
+        put(f"{path}.weight", scale, norm.weight.shape)
+        put(f"{path}.bias", shift, norm.bias.shape)
     missing = [k for k, _ in model.named_parameters() if k not in given]
     if missing:
         raise DetservoError(
@@ -161,13 +249,14 @@ def load_folded_weights(model: torch.nn.Module, onnx_path: Path) -> tuple[int, F
             where=onnx_path,
         )
     model.load_state_dict(state)
-    return len(convs), folded
+    return len(convolutions), folded
 
 
 @torch.no_grad()
-def unfold_batchnorm(graph: torch.nn.Module, x: torch.Tensor, folded: Folded) -> None:
+def unfold_batchnorm(graph: Callable, x: torch.Tensor, folded: Folded) -> None:
     """Give each folded BatchNorm the mean m and variance v of its input over the inputs
-    ``x`` (N, 3, H, W), scale sqrt(v + e) and shift b' + m: the same function in eval mode."""
+    ``x`` (N, 3, H, W), which ``graph`` takes in batches, scale sqrt(v + e) and shift
+    b' + m: the same function in eval mode."""
     moments: dict[str, list[torch.Tensor]] = {p: [] for p, _, _ in folded}
 
     def record(path):  # per channel: count, sum, sum of squares of the BatchNorm input
@@ -211,11 +300,11 @@ def graph_difference(graph: torch.nn.Module, runtime, x: torch.Tensor) -> tuple[
 
 def check_trainable(card: dict, where: str | Path) -> None:
     """Refuse (one line naming ``where``) an export whose weights cannot be unfolded: a
-    graph other than ``ssd-raw``, or an INT8 model."""
-    if card.get("graph") != "ssd-raw":
+    graph kind other than ``ssd-raw`` and ``torchvision-full``, or an INT8 model."""
+    if card.get("graph") not in WRAPPER:
         raise DetservoError(
-            f"only ssd-raw (SSD / SSDlite) exports can be trained from, not "
-            f"{card.get('graph')!r}: start from the run's checkpoint (weights/last.pt)",
+            f"a {card.get('graph')!r} graph cannot be trained from (ssd-raw and "
+            "torchvision-full can): start from the run's checkpoint (weights/last.pt)",
             where=where,
         )
     if card.get("quantisation"):
@@ -227,10 +316,12 @@ def check_trainable(card: dict, where: str | Path) -> None:
 def unfold_onnx(
     model: torch.nn.Module, onnx_path: str | Path, frames: Sequence[np.ndarray]
 ) -> Unfolded:
-    """Load the weights of the ``ssd-raw`` export ``onnx_path`` into ``model`` (built with the
-    card's model name, class count, input size and anchors), BatchNorm unfolded on the RGB
-    uint8 ``frames`` (module docstring). Raises DetservoError naming the file on any mismatch."""
-    from detservo.export.graph import SSDRawGraph
+    """Load the weights of the export ``onnx_path`` into ``model`` (built with the card's
+    model name, class count, input size and anchors), BatchNorm unfolded on the RGB uint8
+    ``frames`` (module docstring). Raises DetservoError naming the file on any mismatch.
+
+    A ``torchvision-full`` graph is held to the rebuilt model's detections at the export's
+    parity floor, which :func:`~detservo.export.onnx_export.check_parity` sets on ``model``."""
     from detservo.export.runtime import OnnxModel
 
     onnx_path = Path(onnx_path)
@@ -238,12 +329,29 @@ def unfold_onnx(
     check_trainable(runtime.card, onnx_path)
     if not frames:
         raise DetservoError("no calibration images to unfold BatchNorm on", where=onnx_path)
-    convolutions, folded = load_folded_weights(model, onnx_path)
-    x = torch.from_numpy(np.concatenate([runtime.preprocess(f, "RGB") for f in frames]))
+    convolutions, folded = load_folded_weights(model, onnx_path, WRAPPER[runtime.graph])
+    shape = (3, runtime.height, runtime.width)
+    x = torch.from_numpy(np.stack([runtime.preprocess(f, "RGB").reshape(shape) for f in frames]))
     was_training = model.training
-    graph = SSDRawGraph(model.eval(), runtime.height, runtime.width)
-    unfold_batchnorm(graph, x, folded)
-    box_diff, score_diff = graph_difference(graph, runtime, x)
+    model.eval()
+    if runtime.graph == "ssd-raw":
+        from detservo.export.graph import SSDRawGraph
+
+        graph = SSDRawGraph(model, runtime.height, runtime.width)
+        unfold_batchnorm(graph, x, folded)
+        box_diff, score_diff = graph_difference(graph, runtime, x)
+    else:
+        from detservo.export.onnx_export import check_parity
+
+        unfold_batchnorm(lambda chunk: model(list(chunk)), x, folded)
+        try:
+            parity = check_parity(model, onnx_path, runtime.card, frames)
+        except DetservoError as exc:
+            raise DetservoError(
+                f"the rebuilt model does not reproduce the graph ({exc})",
+                where=onnx_path,
+            ) from None
+        box_diff, score_diff = parity.max_box_diff, parity.max_score_diff
     model.train(was_training)
     if box_diff > BOX_TOL_PX or score_diff > SCORE_TOL:
         raise DetservoError(
