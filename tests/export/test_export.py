@@ -253,6 +253,13 @@ def test_an_rcnn_exports_with_parity_and_runs_on_any_frame_size(toy_ds, tmp_path
     assert (
         b.boxes.min() >= 0 and b.boxes[:, [0, 2]].max() <= 320 and b.boxes[:, [1, 3]].max() <= 240
     )
+    # its box head is fully connected (Gemm, not Conv): training on from the file is refused
+    from detservo.training.onnx_weights import unfold_onnx
+
+    frames = [np.full((480, 640, 3), 90, np.uint8)]
+    with pytest.raises(DetservoError, match=r"no value for \d+ parameters") as info:
+        unfold_onnx(build_model(name, len(TOY_CLASSES), 480), tmp_path / "frcnn.onnx", frames)
+    assert "frcnn.onnx" in str(info.value) and "\n" not in str(info.value)
 
 
 @pytest.mark.slow
