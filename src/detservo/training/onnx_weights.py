@@ -126,10 +126,6 @@ def _conv_tensors(graph, where: Path) -> list[tuple[str, np.ndarray, np.ndarray 
     return convs
 
 
-Folded = list[tuple[str, torch.nn.Module, torch.Tensor]]
-"""(module path, BatchNorm layer, folded bias b') of every convolution export folded."""
-
-
 def _groupnorm_tensors(graph, where: Path) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """(node name, scale, shift) of every exported GroupNorm: the constant factor of the
     first Mul after its InstanceNormalization (through reshapes) and the constant term of
@@ -169,6 +165,10 @@ def _groupnorm_tensors(graph, where: Path) -> list[tuple[str, np.ndarray, np.nda
             )
         norms.append((node.name, scale, shift))
     return norms
+
+
+Folded = list[tuple[str, torch.nn.Module, torch.Tensor]]
+"""(module path, BatchNorm layer, folded bias b') of every convolution export folded."""
 
 
 def load_folded_weights(
