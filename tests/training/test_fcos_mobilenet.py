@@ -122,8 +122,9 @@ def test_it_trains_from_an_ssdlite_export_and_exports_with_parity(exported, toy_
     assert "BatchNorm layers unfolded" in note and " 0 re-initialised" in note
     original, _ = load_torch_model(run / "weights" / "last.pt")
     x = torch.rand(1, 3, 96, 128) * 2 - 1  # a normalised input the statistics were not taken on
+    original.eval(), rebuilt.eval()
     with torch.no_grad():
-        heads = [m.eval().head(list(m.eval().backbone(x).values())) for m in (original, rebuilt)]
+        heads = [m.head(list(m.backbone(x).values())) for m in (original, rebuilt)]
     for key in ("cls_logits", "bbox_regression", "bbox_ctrness"):
         torch.testing.assert_close(heads[1][key], heads[0][key], atol=1e-4, rtol=1e-4)
     norms = [k for k, m in original.named_modules() if isinstance(m, torch.nn.GroupNorm)]

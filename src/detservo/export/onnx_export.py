@@ -230,19 +230,29 @@ def add_metadata(path: Path, metadata: dict[str, str]) -> None:
 
 
 def check_parity(model, onnx_path: Path, card: dict, frames: list[np.ndarray]):
-    from detservo.export.parity import ParityResult, compare_detections, compare_raw
+    """:func:`parity_with` the ONNX file ``onnx_path`` under ``card``."""
     from detservo.export.runtime import OnnxModel
+
+    return parity_with(model, OnnxModel(onnx_path, card=card), frames)
+
+
+def parity_with(model, runtime, frames: list[np.ndarray]):
+    """Torch ``model`` against the loaded ONNX model ``runtime`` on ``frames``: the raw graph
+    outputs (``ssd-raw``) and the detections, matched one to one; raises ParityError on any
+    real difference. Sets the score floor ``PARITY_FLOOR`` (and the card's detection cap)
+    on both, and turns the runtime's box voting off (torch has none: compared before it)."""
+    from detservo.export.parity import ParityResult, compare_detections, compare_raw
     from detservo.export.torch_model import torch_detect
     from detservo.training.registry import set_inference_limits
 
-    cap = card["postprocess"]["max_detections"]
+    cap = runtime.max_detections
     set_inference_limits(model, PARITY_FLOOR, cap)
-    runtime = OnnxModel(onnx_path, card=card, score_threshold=PARITY_FLOOR)
-    runtime.box_voting_iou = None  # torch has no box voting: compared before it
+    runtime.score_threshold = PARITY_FLOOR
+    runtime.box_voting_iou = None
     n = 0
     box = score = 0.0
     raw = None
-    if card["graph"] == "ssd-raw":
+    if runtime.graph == "ssd-raw":
         import torch
 
         from detservo.export.graph import SSDRawGraph

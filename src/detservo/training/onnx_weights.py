@@ -113,8 +113,10 @@ def _constants(graph) -> dict[str, np.ndarray]:
     return init
 
 
-def _conv_tensors(graph, where: Path) -> list[tuple[str, np.ndarray, np.ndarray | None]]:
-    init = _constants(graph)
+def _conv_tensors(
+    graph, init: dict[str, np.ndarray], where: Path
+) -> list[tuple[str, np.ndarray, np.ndarray | None]]:
+    """(node name, weight, bias or None) of every Conv node; ``init``: :func:`_constants`."""
     convs = []
     for node in graph.node:
         if node.op_type != "Conv":
@@ -126,11 +128,12 @@ def _conv_tensors(graph, where: Path) -> list[tuple[str, np.ndarray, np.ndarray 
     return convs
 
 
-def _groupnorm_tensors(graph, where: Path) -> list[tuple[str, np.ndarray, np.ndarray]]:
+def _groupnorm_tensors(
+    graph, init: dict[str, np.ndarray], where: Path
+) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """(node name, scale, shift) of every exported GroupNorm: the constant factor of the
     first Mul after its InstanceNormalization (through reshapes) and the constant term of
-    the Add after that Mul."""
-    init = _constants(graph)
+    the Add after that Mul; ``init``: :func:`_constants`."""
     consumers: dict[str, list] = {}
     for node in graph.node:
         for name in node.input:
@@ -184,6 +187,7 @@ def load_folded_weights(
     given: set[str] = set()
     folded: Folded = []
     graph = onnx.load(str(onnx_path)).graph
+    init = _constants(graph)
 
     def submodule(node_name, kind):
         path = module_path(node_name, wrapper)
@@ -213,7 +217,7 @@ def load_folded_weights(
         given.add(key)
 
     convolutions = set()
-    for node_name, weight, bias in _conv_tensors(graph, onnx_path):
+    for node_name, weight, bias in _conv_tensors(graph, init, onnx_path):
         path, conv = submodule(node_name, torch.nn.Conv2d)
         repeat = f"{path}.weight" in given
         put(f"{path}.weight", weight, conv.weight.shape)
@@ -238,7 +242,7 @@ def load_folded_weights(
             put(f"{path}.bias", b.numpy(), conv.bias.shape)
         elif bias is not None and np.any(bias != 0):
             raise DetservoError(f"{path}: the graph has a bias the model lacks", where=onnx_path)
-    for node_name, scale, shift in _groupnorm_tensors(graph, onnx_path):
+    for node_name, scale, shift in _groupnorm_tensors(graph, init, onnx_path):
         path, norm = submodule(node_name, torch.nn.GroupNorm)
         put(f"{path}.weight", scale, norm.weight.shape)
         put(f"{path}.bias", shift, norm.bias.shape)
@@ -321,7 +325,7 @@ def unfold_onnx(
     ``frames`` (module docstring). Raises DetservoError naming the file on any mismatch.
 
     A ``torchvision-full`` graph is held to the rebuilt model's detections at the export's
-    parity floor, which :func:`~detservo.export.onnx_export.check_parity` sets on ``model``."""
+    parity floor, which :func:`~detservo.export.onnx_export.parity_with` sets on ``model``."""
     from detservo.export.runtime import OnnxModel
 
     onnx_path = Path(onnx_path)
@@ -341,11 +345,11 @@ def unfold_onnx(
         unfold_batchnorm(graph, x, folded)
         box_diff, score_diff = graph_difference(graph, runtime, x)
     else:
-        from detservo.export.onnx_export import check_parity
+        from detservo.export.onnx_export import parity_with
 
         unfold_batchnorm(lambda chunk: model(list(chunk)), x, folded)
         try:
-            parity = check_parity(model, onnx_path, runtime.card, frames)
+            parity = parity_with(model, runtime, frames)
         except DetservoError as exc:
             raise DetservoError(
                 f"the rebuilt model does not reproduce the graph ({exc})",
