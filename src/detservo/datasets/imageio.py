@@ -19,7 +19,14 @@ Every image in detservo is read through :func:`read_rgb`, which
    truncated PNG or a bad CRC itself; its message is added to the error;
 4. decodes with OpenCV and converts to 3-channel 8-bit RGB: grayscale is repeated
    over the channels, alpha is dropped, 16-bit samples are scaled by 255/65535.
-   What was converted is returned so reports can say it.
+   What was converted is returned so reports can say it;
+5. applies the EXIF orientation (:func:`exif_orientation`, :func:`apply_orientation`):
+   the pixels returned, and the width and height reported, are those of the image as
+   it is displayed, the image that phone cameras, browsers, labelling tools and
+   ``cv2.imread`` show and that labels are drawn on. A JPEG stored 160 x 120 with
+   Orientation 6 (rotate 90 degrees clockwise to display) is read as 120 x 160.
+   Files are kept as they are (a dataset's ``images/`` holds the source's bytes, tag
+   included), so every read of an image goes through this one function.
 """
 
 from __future__ import annotations
@@ -53,16 +60,140 @@ def image_files(folder: Path, suffixes: tuple[str, ...] = IMAGE_SUFFIXES) -> lis
 
 @dataclass(frozen=True)
 class ImageInfo:
-    """What the file held before conversion to 8-bit RGB."""
+    """What the file held before conversion to 8-bit RGB, and the size it is displayed at."""
 
-    width: int
+    width: int  # as displayed: after the EXIF orientation
     height: int
     format: str  # "jpeg" | "png" | "bmp" | "webp"
     conversions: tuple[str, ...] = ()  # e.g. ("16-bit", "grayscale", "alpha")
+    orientation: int = 1  # the EXIF orientation applied (1: stored as displayed)
+
+    def size_text(self) -> str:
+        """``"W x H"``; where the EXIF orientation swapped the sides, also the stored size."""
+        if self.orientation >= 5:
+            return (
+                f"{self.width} x {self.height} as displayed (stored {self.height} x "
+                f"{self.width}, EXIF orientation {self.orientation})"
+            )
+        return f"{self.width} x {self.height}"
+
+
+EXIF_ORIENTATION_TAG = 0x0112
+
+# EXIF orientation -> (transpose, flip rows, flip columns), applied in that order, that
+# turn the stored pixels into the displayed image (TIFF 6.0 / EXIF 2.3, tag 274):
+# 2 mirror left-right, 3 rotate 180, 4 mirror top-bottom, 5 transpose, 6 rotate 90
+# clockwise, 7 transverse, 8 rotate 90 counter-clockwise.
+_ORIENTATIONS = {
+    1: (False, False, False),
+    2: (False, False, True),
+    3: (False, True, True),
+    4: (False, True, False),
+    5: (True, False, False),
+    6: (True, False, True),
+    7: (True, True, True),
+    8: (True, True, False),
+}
+
+
+def exif_orientation(data: bytes, fmt: str) -> int:
+    """The EXIF Orientation (1-8) of an encoded image; 1 where it has none.
+
+    The EXIF block is looked for where each format keeps it: a JPEG's APP1 segment
+    starting ``Exif\\0\\0`` (before the first scan), a PNG's ``eXIf`` chunk, a
+    WebP's ``EXIF`` chunk (as OpenCV's own decoders look). Unreadable EXIF, or a
+    value outside 1-8, reads as 1, as decoders treat it.
+    """
+    tiff = {"jpeg": _jpeg_exif, "png": _png_exif, "webp": _webp_exif}.get(fmt, lambda _: None)(data)
+    value = _tiff_orientation(tiff) if tiff else None
+    return value if value in _ORIENTATIONS else 1
+
+
+def _jpeg_exif(data: bytes) -> bytes | None:
+    i, n = 2, len(data)
+    while i + 4 <= n and data[i] == 0xFF:
+        marker = data[i + 1]
+        if marker == 0xFF:
+            i += 1
+            continue
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:
+            i += 2
+            continue
+        if marker in (0xDA, 0xD9):  # start of scan, end of image: no metadata after
+            return None
+        seg_len = struct.unpack(">H", data[i + 2 : i + 4])[0]
+        body = data[i + 4 : i + 2 + seg_len]
+        if marker == 0xE1 and body[:6] == b"Exif\0\0":
+            return body[6:]
+        i += 2 + seg_len
+    return None
+
+
+def _png_exif(data: bytes) -> bytes | None:
+    i, n = 8, len(data)
+    while i + 12 <= n:
+        (length,) = struct.unpack(">I", data[i : i + 4])
+        kind = data[i + 4 : i + 8]
+        if kind == b"eXIf":
+            return data[i + 8 : i + 8 + length]
+        if kind in (b"IDAT", b"IEND"):  # eXIf must come before the image data
+            return None
+        i += 12 + length
+    return None
+
+
+def _webp_exif(data: bytes) -> bytes | None:
+    i, n = 12, len(data)
+    while i + 8 <= n:
+        kind = data[i : i + 4]
+        (length,) = struct.unpack("<I", data[i + 4 : i + 8])
+        if kind == b"EXIF":
+            body = data[i + 8 : i + 8 + length]
+            return body[6:] if body[:6] == b"Exif\0\0" else body
+        i += 8 + length + (length & 1)  # chunks are padded to an even size
+    return None
+
+
+def _tiff_orientation(tiff: bytes) -> int | None:
+    """The Orientation entry of a TIFF structure's first IFD (SHORT, or LONG), else None."""
+    if len(tiff) < 8 or tiff[:2] not in (b"II", b"MM"):
+        return None
+    order = "<" if tiff[:2] == b"II" else ">"
+    magic, ifd = struct.unpack(order + "HI", tiff[2:8])
+    if magic != 42 or ifd + 2 > len(tiff):
+        return None
+    (count,) = struct.unpack(order + "H", tiff[ifd : ifd + 2])
+    for k in range(count):
+        entry = tiff[ifd + 2 + 12 * k : ifd + 14 + 12 * k]
+        if len(entry) < 12:
+            return None
+        tag, kind, n = struct.unpack(order + "HHI", entry[:8])
+        if tag != EXIF_ORIENTATION_TAG or n < 1:
+            continue
+        if kind == 3:  # SHORT
+            return struct.unpack(order + "H", entry[8:10])[0]
+        if kind == 4:  # LONG
+            return struct.unpack(order + "I", entry[8:12])[0]
+        return None
+    return None
+
+
+def apply_orientation(pixels: np.ndarray, orientation: int) -> np.ndarray:
+    """The stored pixels (H, W[, C]) turned into the displayed image for an EXIF
+    orientation (1-8; see :data:`_ORIENTATIONS`): 5-8 give a W x H image."""
+    transpose, flip_rows, flip_cols = _ORIENTATIONS[orientation]
+    if transpose:
+        pixels = pixels.swapaxes(0, 1)
+    if flip_rows:
+        pixels = pixels[::-1]
+    if flip_cols:
+        pixels = pixels[:, ::-1]
+    return np.ascontiguousarray(pixels)
 
 
 def header_size(data: bytes, path: str | Path = "<bytes>") -> tuple[str, int, int]:
-    """(format, width, height) read from the header bytes alone.
+    """(format, width, height) read from the header bytes alone: the stored size, before
+    any EXIF orientation (:func:`decode_rgb` reports the displayed size).
 
     Raises DetservoError for an unknown format or a header that cannot be parsed.
     """
@@ -224,7 +355,8 @@ def _write_stderr(data: bytes) -> None:
 def decode_rgb(
     data: bytes, path: str | Path = "<bytes>", max_pixels: int = MAX_PIXELS
 ) -> tuple[np.ndarray, ImageInfo]:
-    """Decode encoded image bytes into an HxWx3 uint8 RGB array (see module doc)."""
+    """Decode encoded image bytes into an HxWx3 uint8 RGB array of the displayed image
+    (EXIF orientation applied) and its :class:`ImageInfo` (see module doc)."""
     fmt, width, height = header_size(data, path)
     if width <= 0 or height <= 0:
         raise DetservoError(f"image header declares an empty size {width} x {height}", where=path)
@@ -278,7 +410,10 @@ def decode_rgb(
             f"decoded size {rgb.shape[1]} x {rgb.shape[0]} differs from header {width} x {height}",
             where=path,
         )
-    return np.ascontiguousarray(rgb), ImageInfo(width, height, fmt, tuple(conversions))
+    orientation = exif_orientation(data, fmt)
+    rgb = apply_orientation(rgb, orientation)
+    shown_h, shown_w = rgb.shape[:2]
+    return rgb, ImageInfo(shown_w, shown_h, fmt, tuple(conversions), orientation)
 
 
 def read_bytes(path: str | Path) -> bytes:

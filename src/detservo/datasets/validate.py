@@ -191,7 +191,7 @@ def validate_dataset(
             report.error(
                 "size-mismatch",
                 where,
-                f"record says {rec.get('width')} x {rec.get('height')} but the image is {info.width} x {info.height}",
+                f"record says {rec.get('width')} x {rec.get('height')} but the image is {info.size_text()}",
             )
         if check.digest in by_digest:
             report.error(
