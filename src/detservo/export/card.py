@@ -34,7 +34,9 @@ fields (:func:`robot_fields`, canonical JSON under ``detservo.card``). The card'
 ``sha256`` covers the ONNX bytes, metadata included, so neither file can be edited
 alone: at load (:func:`check_contract`) a card whose robot fields differ from the
 copy is refused, naming the first field that differs, and so is an ONNX file without
-the copy (re-export it).
+the copy (re-export it). The graph's own inputs and outputs (names, order, element
+types, ranks, fixed sizes) are then held to the layout of the card's graph kind
+(:mod:`detservo.export.layout`).
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ from typing import Any
 
 from detservo.config import parse_json
 from detservo.errors import DetservoError
+from detservo.export.layout import check_layout
 
 CARD_FORMAT = "detservo-card/1"
 GRAPHS = ("ssd-raw", "torchvision-full")
@@ -250,9 +253,12 @@ def onnx_metadata(card: dict[str, Any]) -> dict[str, str]:
 
 
 def check_contract(
-    card: dict[str, Any], onnx_path: Path, metadata: dict[str, str], input_shape, where
+    card: dict[str, Any], onnx_path: Path, metadata: dict[str, str], inputs, outputs, where
 ) -> None:
-    """Refuse (one line) a model whose checksum, metadata or input shape disagrees with the card."""
+    """Refuse (one line) a model whose checksum, metadata, inputs or outputs disagree with
+    the card. ``inputs`` / ``outputs``: the graph's tensors as onnxruntime describes them
+    (``session.get_inputs()``, ``get_outputs()``), checked against the card's graph kind
+    by :func:`~detservo.export.layout.check_layout`."""
     digest = sha256_file(onnx_path)
     if digest != card["sha256"]:
         raise DetservoError(
@@ -278,12 +284,7 @@ def check_contract(
             raise DetservoError(
                 f"refused: {key} in the ONNX file is {got}, the card says {value}", where=where
             )
-    h, w = card["input"]["height"], card["input"]["width"]
-    if list(input_shape[-2:]) != [h, w]:
-        raise DetservoError(
-            f"refused: the graph's input is {list(input_shape)}, the card says {h} x {w}",
-            where=where,
-        )
+    check_layout(card, inputs, outputs, where)
 
 
 def _same_json(got: str, value: str) -> bool:

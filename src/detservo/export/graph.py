@@ -13,13 +13,16 @@ the box (c_x - b_w/2, c_y - b_h/2, c_x + b_w/2, c_y + b_h/2) clipped to the inpu
 (pixels of the H x W input), and the class probabilities softmax(logits) without the
 background column. Outputs ``boxes`` (A, 4) and ``scores`` (A, C). Score filtering,
 per-class top-k and per-class NMS run in numpy on the robot side
-(:func:`detservo.export.postprocess.ssd_postprocess`), exactly as torchvision's
+(:func:`detservo.export.runtime.ssd_postprocess`), exactly as torchvision's
 ``SSD.postprocess_detections`` does.
 
 ``torchvision-full`` (any torchvision detector): torchvision's whole inference graph
 (normalise, resize, network, decoding, NMS) traced for one fixed input size. Input
 ``images`` (3, H, W) float32 RGB in [0, 1]; outputs ``boxes`` (D, 4) xyxy in input
 pixels, ``labels`` (D,) int64 with background 0, ``scores`` (D,).
+
+These inputs and outputs are what the runtime holds a loaded graph to
+(:data:`detservo.export.layout.GRAPH_LAYOUTS`): a change here is a change there.
 """
 
 from __future__ import annotations

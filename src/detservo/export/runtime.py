@@ -145,7 +145,9 @@ def session_options(threads: int | None):
 
 class OnnxModel:
     """An exported model and its card, the card's fields and the contract checked at load
-    (:func:`~detservo.export.card.validate_card`, :func:`~detservo.export.card.check_contract`).
+    (:func:`~detservo.export.card.validate_card`, :func:`~detservo.export.card.check_contract`:
+    checksum, sealed fields, and the graph's inputs and outputs against its kind's layout,
+    :mod:`~detservo.export.layout`).
 
     ``__call__(frame, colour)`` -> :class:`RawDetections` in the frame's pixels.
     ``score_threshold`` defaults to the card's (the robot default); evaluation passes a
@@ -187,8 +189,9 @@ class OnnxModel:
                 f"onnxruntime cannot load the model: {first}", where=self.path
             ) from None
         meta = self.session.get_modelmeta().custom_metadata_map
-        self.input = self.session.get_inputs()[0]
-        check_contract(self.card, self.path, meta, self.input.shape, where=self.path)
+        inputs, outputs = self.session.get_inputs(), self.session.get_outputs()
+        check_contract(self.card, self.path, meta, inputs, outputs, where=self.path)
+        self.input = inputs[0]
         inp = self.card["input"]
         self.width, self.height = int(inp["width"]), int(inp["height"])
         self.scale = float(inp["scale"])

@@ -2,7 +2,9 @@
 
 numpy, OpenCV and onnxruntime only. ``Detector(onnx_path)`` reads ``NAME.json`` beside
 ``NAME.onnx``, refuses (one-line :class:`~detservo.errors.DetservoError`) a model whose
-sha256, class list, input size or preprocessing disagrees with the card, and is the
+sha256, class list, input size or preprocessing disagrees with the card, or whose graph's
+inputs and outputs are not the layout of the card's graph kind (names, element types,
+ranks, sizes: :mod:`detservo.export.layout`), and is the
 ``detector`` callable :class:`~detservo.servo.api.VisualServo` takes:
 
     frame (H, W, 3) uint8 -> [Detection(box_xyxy, class_id, score), ...]
