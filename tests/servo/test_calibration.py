@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from detservo.errors import DetservoError
-from detservo.export.card import read_card, width_ratios
+from detservo.export.card import read_card, sealed_calibration, width_ratios
 from detservo.servo.detector import Detector, narrow_boxes
 from detservo.sim.calibrate import BoxPair, frame_pairs, median_ratios, ratios_by_task, spread
 
@@ -75,7 +75,8 @@ def test_ratios_by_task_by_hand():
 
 def test_detector_divides_each_width_by_its_class_ratio(shipped_copy):
     onnx_path, card_file, card = shipped_copy
-    card["calibration"] = {"width_ratio": {"workpiece": 1.05, "conveyor": 0.95, "slide": None}}
+    block = {"width_ratio": {"workpiece": 1.05, "conveyor": 0.95, "slide": None}}
+    card["calibration"] = sealed_calibration(card, block)
     card_file.write_text(json.dumps(card))
     assert width_ratios(read_card(card_file)) == [1.05, 0.95, 1.0]
     frame = np.random.default_rng(0).integers(0, 255, (480, 640, 3), dtype=np.uint8)
@@ -101,11 +102,11 @@ BAD_CALIBRATION = [
     ({"width_ratio": [1.0]}, "card field calibration.width_ratio must be an object"),
     (
         {"width_ratio": {"workpiece": 3.0}},
-        "card field calibration.width_ratio.workpiece must be a number in [0.5, 2], not 3.0",
+        "card field calibration.width_ratio.workpiece must be a number in [0.8, 1.25], not 3.0",
     ),
     (
         {"width_ratio": {"workpiece": "1.0"}},
-        "card field calibration.width_ratio.workpiece must be a number in [0.5, 2], not '1.0'",
+        "card field calibration.width_ratio.workpiece must be a number in [0.8, 1.25], not '1.0'",
     ),
     (
         {"width_ratio": {"puck": 1.0}},

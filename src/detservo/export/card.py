@@ -17,7 +17,8 @@ everything the robot needs to run the model and use its boxes:
   export-time speed comparison; ``provenance``: checkpoint, recipe, data hash;
 - ``calibration`` (optional, written by ``detservo calibrate``): per class name the
   median ``width_ratio`` r = detected box width / true box width of this model in the
-  robot's own frames, with how it was measured. The robot's
+  robot's own frames, with how it was measured, and its ``seal``
+  (:func:`calibration_seal`). The robot's
   :class:`~detservo.servo.detector.Detector` divides each box's width by its class's r
   about the box centre (see :func:`width_ratios`); ``detservo eval`` scores the boxes
   as the model gives them.
@@ -34,7 +35,12 @@ fields (:func:`robot_fields`, canonical JSON under ``detservo.card``). The card'
 ``sha256`` covers the ONNX bytes, metadata included, so neither file can be edited
 alone: at load (:func:`check_contract`) a card whose robot fields differ from the
 copy is refused, naming the first field that differs, and so is an ONNX file without
-the copy (re-export it). The graph's own inputs and outputs (names, order, element
+the copy (re-export it). The calibration, measured after the export, cannot be in the
+ONNX file: its ``seal`` is a sha256 over the width ratios and the ONNX file's sha256,
+so a ratio edited by hand, or a block copied from another model's card, is refused,
+naming the card and the field. (A checksum anyone can recompute with
+:func:`calibration_seal`: it tells an edit from a measurement, it is no signature.)
+The graph's own inputs and outputs (names, order, element
 types, ranks, fixed sizes) are then held to the layout of the card's graph kind
 (:mod:`detservo.export.layout`).
 """
@@ -80,9 +86,12 @@ POSTPROCESS_FIELDS = (
 SEALED_LATER = ("box_voting_iou",)
 """Postprocess fields added to the seal after the first exports; absent from an older
 seal, each reads as null (off)."""
-WIDTH_RATIO_RANGE = (0.5, 2.0)
-"""A calibrated width ratio outside this range is refused: it would be a broken
-measurement, not a detector's bias."""
+WIDTH_RATIO_RANGE = (0.8, 1.25)
+"""A calibrated width ratio outside this range is refused. The measured ratios of the
+exported models lie within 0.93-1.1 (10th-90th percentiles of their pairs 0.94-1.09);
+a ratio of 1.25 puts an uncorrected object 20 % nearer than it is, beyond that the
+pairs were mismatched, or the model is too far off for a width correction to rescue."""
+CALIBRATION_RECALIBRATE = "run detservo calibrate --model MODEL.onnx again"
 SEAL_KEY = "detservo.card"
 REEXPORT = "re-export it: detservo export CHECKPOINT --out NAME.onnx --overwrite"
 _MISSING = object()
@@ -137,7 +146,8 @@ def validate_card(card: Any, where: str | Path) -> None:
 
 def validate_calibration(card: dict[str, Any], where: str | Path) -> None:
     """``calibration.width_ratio``: an object whose keys are class names of the card and
-    whose values are numbers in :data:`WIDTH_RATIO_RANGE` or null (not measured)."""
+    whose values are numbers in :data:`WIDTH_RATIO_RANGE` or null (not measured), and
+    ``calibration.seal`` its :func:`calibration_seal` for the card's ONNX file."""
     block = _object(card, "calibration", where)
     ratios = block.get("width_ratio", _MISSING)
     if not isinstance(ratios, dict):
@@ -153,6 +163,31 @@ def validate_calibration(card: dict[str, Any], where: str | Path) -> None:
             )
         if value is not None:
             _number(ratios, f"calibration.width_ratio.{name}", name, where, lo, high=hi)
+    seal = block.get("seal", _MISSING)
+    if seal is _MISSING:
+        raise DetservoError(
+            "card field calibration.seal is absent: the calibration was not written by "
+            f"detservo calibrate; {CALIBRATION_RECALIBRATE}",
+            where=where,
+        )
+    if seal != calibration_seal(card["sha256"], ratios):
+        raise DetservoError(
+            "refused: card field calibration.width_ratio does not match calibration.seal "
+            f"(edited by hand, or another model's calibration); {CALIBRATION_RECALIBRATE}",
+            where=where,
+        )
+
+
+def calibration_seal(onnx_sha256: str, width_ratio: dict[str, Any]) -> str:
+    """The seal of a calibration: the sha256 (hex) of the canonical JSON of
+    ``{"onnx_sha256": ..., "width_ratio": {class name: ratio or null}}``."""
+    text = canonical_json({"onnx_sha256": onnx_sha256, "width_ratio": width_ratio})
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def sealed_calibration(card: dict[str, Any], block: dict[str, Any]) -> dict[str, Any]:
+    """``block`` (a calibration of the model of ``card``) with its ``seal``."""
+    return {**block, "seal": calibration_seal(card["sha256"], block["width_ratio"])}
 
 
 def width_ratios(card: dict[str, Any]) -> list[float]:

@@ -74,6 +74,7 @@ def quantize_export(
     ort.set_default_logger_severity(3)  # the quantiser logs every unused initializer
     card = copy.deepcopy(fp32.card)
     card["name"], card["onnx"] = out.stem, out.name
+    card.pop("calibration", None)  # the float model's box widths: the INT8 model has its own
     with tempfile.TemporaryDirectory(dir=out.parent, prefix=f".{out.stem}-") as tmp:
         tmp_out = Path(tmp) / out.name
         quantize_static(

@@ -242,7 +242,7 @@ def calibrate(
     ``width_ratio.png``. ``classes``: the class names whose ratio the card takes
     (default the robot's ``tracking.workpiece_class``, the yaw-symmetric object); the
     others are measured and reported but get null there."""
-    from detservo.export.card import validate_card, write_card
+    from detservo.export.card import sealed_calibration, validate_card, write_card
 
     path, card, applied = check_request(
         model, max_depth, min_pairs, classes, robot, protocol, n_attempts
@@ -264,6 +264,7 @@ def calibrate(
         "seed": seed,
         "command": command,
     }
+    block = sealed_calibration(card, block)
     card = {**card, "calibration": block}
     validate_card(card, path)
     if out is not None:
