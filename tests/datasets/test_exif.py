@@ -242,6 +242,25 @@ def test_validate_names_the_orientation_of_a_record_with_the_stored_size(tmp_pat
     )
 
 
+@pytest.mark.parametrize("fmt", ["darknet", "yolo", "coco"])
+def test_export_then_import_keeps_the_displayed_size_and_box(tmp_path, cli, fmt):
+    """Export copies the file (tag included) and writes the labels on the displayed image,
+    as labelling tools read it: imported again, the same record and box."""
+    src = write_darknet(tmp_path / "src")
+    assert cli("data", "import", src, "-f", "darknet", "-o", tmp_path / "ds").code == 0
+    r = cli("data", "export", tmp_path / "ds", "--format", fmt, "--out", tmp_path / "out")
+    assert r.code == 0, r.err
+    exported = {"darknet": "obj.data", "yolo": "data.yaml", "coco": "*.json"}[fmt]
+    (again,) = sorted((tmp_path / "out").rglob(exported))
+    extra = ["--images", tmp_path / "out" / "images"] if fmt == "coco" else []
+    r = cli("data", "import", again, "-f", fmt, *extra, "-o", tmp_path / "ds2")
+    assert r.code == 0, r.err
+    split = load(tmp_path / "ds2")["train"]
+    assert (split.images[0]["width"], split.images[0]["height"]) == (SHOWN_W, SHOWN_H)
+    assert np.allclose(split.targets(0)[0], [SQUARE], atol=1e-3)
+    assert_square_is_red(split.read_image(0))
+
+
 def test_coco_record_with_the_stored_size_is_a_size_mismatch(tmp_path, cli):
     src = write_coco(tmp_path / "src", record_size=(SHOWN_H, SHOWN_W))
     images = tmp_path / "src" / "imgs"
