@@ -28,6 +28,11 @@ short hash of the host name and PID the writer's process. Each new write to
 ``NAME`` removes the temporaries of writers on this host whose process is gone (a
 killed run); those it cannot check (another host, an older naming) are reported on
 stderr with a line saying they may be deleted, and left alone.
+
+**Failed writes.** A full disk, a quota, a read-only file system or a refused
+permission while the block writes (or while the output is renamed into place) removes
+the temporary and raises one :class:`DetservoError` naming the output
+(:func:`detservo.outputs.write_failure`); the target is left as it was.
 """
 
 from __future__ import annotations
@@ -46,6 +51,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from detservo.errors import DetservoError
+from detservo.outputs import write_failure
 
 _HOST = hashlib.sha1(socket.gethostname().encode()).hexdigest()[:8]
 _AT_FDCWD = -100
@@ -198,15 +204,19 @@ def atomic_dir(out: str | os.PathLike, overwrite: bool = False) -> Iterator[Path
     out = Path(out)
     if os.path.lexists(out) and not overwrite:
         raise DetservoError("output exists (pass --overwrite to replace it)", where=out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    clean_stale(out)
     tmp = _temporary(out)
-    tmp.mkdir()
+    with _translated(out, tmp):
+        out.parent.mkdir(parents=True, exist_ok=True)
+        clean_stale(out)
+        tmp.mkdir()
     try:
         yield tmp
         _publish_dir(tmp, out, overwrite)
-    except BaseException:
+    except BaseException as exc:
         shutil.rmtree(tmp, ignore_errors=True)
+        failure = write_failure(exc, out, tmp)
+        if failure is not None:
+            raise failure from None
         raise
 
 
@@ -256,16 +266,32 @@ def atomic_file(out: str | os.PathLike, overwrite: bool = True) -> Iterator[Path
     out = Path(out)
     if not overwrite and os.path.lexists(out):
         raise DetservoError("output exists (pass --overwrite to replace it)", where=out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    clean_stale(out, out.suffix)
     tmp = _temporary(out, out.suffix)
+    with _translated(out, tmp):
+        out.parent.mkdir(parents=True, exist_ok=True)
+        clean_stale(out, out.suffix)
     try:
         yield tmp
         if overwrite:
             os.replace(tmp, out)
         else:
             _rename_or_refuse(tmp, out)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
+        failure = write_failure(exc, out, tmp)
+        if failure is not None:
+            raise failure from None
         raise
+
+
+@contextlib.contextmanager
+def _translated(out: Path, tmp: Path) -> Iterator[None]:
+    """Raise a failed write in the block as the one-line error of :func:`write_failure`."""
+    try:
+        yield
+    except OSError as exc:
+        failure = write_failure(exc, out, tmp)
+        if failure is None:
+            raise
+        raise failure from None

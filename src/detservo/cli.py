@@ -104,39 +104,19 @@ def _check_oracle(miss: float, noise: float, false_positives: float, slip: float
     _check_range("--slip", slip, 0)
 
 
-def _check_out(path: Path | None, kind: str = "folder") -> None:
-    """Refuse an output that cannot be written, before a command starts its work.
+def _check_out(path: Path | None, kind: str = "folder", inputs=()) -> None:
+    """Refuse, before a command starts its work, an output that cannot be written or that
+    is, contains or lies inside one of ``inputs`` (:func:`detservo.outputs.check_output`;
+    ``kind``: "folder", "file" or "new", as there)."""
+    from detservo.outputs import check_output
 
-    ``kind``: "folder", written into (it or its nearest existing parent must take new
-    entries); "file" or "new" (a file or a dataset folder written beside it, then renamed
-    into place: its parent, or that parent's nearest existing parent, must take new
-    entries). Whether a folder takes new entries is probed by creating an empty
-    temporary folder in it and removing it at once. None: no output asked for.
-    """
-    import os
-    import tempfile
+    check_output(path, inputs, kind)
 
-    if path is None:
-        return
-    path = Path(path)
-    if path.is_symlink() and not path.exists():
-        raise DetservoError("is a broken symbolic link", where=path)
-    if path.exists():
-        if kind == "file" and path.is_dir():
-            raise DetservoError("is a folder, not a file", where=path)
-        if kind != "file" and not path.is_dir():
-            raise DetservoError("exists and is not a folder", where=path)
-    folder = path if kind == "folder" and path.is_dir() else path.parent
-    while not (folder.exists() or folder.is_symlink()) and folder != folder.parent:
-        folder = folder.parent
-    if not folder.is_dir():
-        raise DetservoError(f"cannot be written: {folder} is not a folder", where=path)
-    try:
-        os.rmdir(tempfile.mkdtemp(prefix=".detservo-write-check-", dir=folder))
-    except OSError as exc:
-        raise DetservoError(
-            f"cannot be written: nothing can be created in {folder} ({exc.strerror})", where=path
-        ) from None
+
+def _file_named(value: str | None) -> str | None:
+    """An option that names a file or a shipped item (``oracle``, ``coco``, ``paper-100``):
+    the value if it names a file (.pt, .onnx, .yaml), else None."""
+    return value if value and value.endswith((".pt", ".onnx", ".yaml", ".yml")) else None
 
 
 @data_app.command("import")
@@ -167,8 +147,8 @@ def data_import(
 
     Example: `detservo data import build/darknet/x64/data/obj.data --format darknet --out datasets/mine`
     """
-    _check_out(out, "new")
-    _check_out(json_report, "file")
+    _check_out(out, "new", [*src, images])
+    _check_out(json_report, "file", [*src, images])
     from detservo.datasets.importer import import_dataset
     from detservo.datasets.report import DatasetInvalid
 
@@ -202,7 +182,7 @@ def data_export(
 
     Example: `detservo data export datasets/mine --format yolo --out /tmp/mine-yolo`
     """
-    _check_out(out, "new")
+    _check_out(out, "new", [dataset])
     from detservo.datasets.exporter import export_dataset
 
     export_dataset(dataset, format, out, overwrite=overwrite)
@@ -222,7 +202,7 @@ def data_validate(
 
     Example: `detservo data validate datasets/mine --json report.json`
     """
-    _check_out(json_report, "file")
+    _check_out(json_report, "file", [dataset])
     from rich.table import Table
 
     from detservo.datasets.validate import validate
@@ -269,6 +249,8 @@ def data_split(
 
     Example: `detservo data split datasets/mine --val 0.1 --test 0.1 --seed 0`
     """
+    if dataset.is_dir():
+        _check_out(dataset / "annotations", "new")
     from detservo.datasets.split import split_dataset
 
     ds = split_dataset(dataset, val=val, test=test, seed=seed, by_folder=by_folder)
@@ -301,7 +283,7 @@ def data_merge(
 
     Example: `detservo data merge datasets/rcll-synth datasets/rcll-synth-level --out datasets/rcll-synth-pool`
     """
-    _check_out(out, "new")
+    _check_out(out, "new", datasets)
     from detservo.datasets.merge import merge_datasets
 
     counts = merge_datasets(datasets, out, name=name, overwrite=overwrite)
@@ -321,7 +303,7 @@ def data_stats(
 
     Example: `detservo data stats datasets/mine --plot stats.png`
     """
-    _check_out(plot, "file")
+    _check_out(plot, "file", [dataset])
     import json
 
     from rich.table import Table
@@ -385,7 +367,7 @@ def data_preview(
     Example: `detservo data preview datasets/mine --split train --n 16 --out preview.png`
     """
     _check_range("--n", n, 1)
-    _check_out(out, "file")
+    _check_out(out, "file", [dataset, augment])
     from detservo.datasets.canonical import load
     from detservo.datasets.preview import preview_images, write_preview
 
@@ -419,7 +401,7 @@ def data_augment(
     Example: `detservo data augment datasets/mine --recipe training/augment-paper.yaml --copies 4 --out datasets/mine-aug`
     """
     _check_range("--copies", copies, 1)
-    _check_out(out, "new")
+    _check_out(out, "new", [dataset, recipe])
     from detservo.augment.offline import augment_dataset
 
     counts = augment_dataset(dataset, recipe, out, copies=copies, seed=seed, overwrite=overwrite)
@@ -442,6 +424,9 @@ def data_synth(
             help="Put every image into this one split (e.g. test) instead of the config's."
         ),
     ] = None,
+    name: Annotated[
+        str | None, typer.Option(help="Dataset name (default: OUT's folder name).")
+    ] = None,
 ):
     """Render a synthetic RCLL dataset (workpiece, conveyor, slide) with ground truth.
 
@@ -449,11 +434,18 @@ def data_synth(
     """
     _check_range("--n", n, 1)
     _check_range("--workers", workers, 1)
-    _check_out(out, "new")
+    _check_out(out, "new", [config])
     from detservo.datasets.synth import synthesize
 
     summary = synthesize(
-        out, n, seed=seed, config=config, workers=workers, overwrite=overwrite, split=split
+        out,
+        n,
+        seed=seed,
+        config=config,
+        workers=workers,
+        overwrite=overwrite,
+        split=split,
+        name=name,
     )
     splits = ", ".join(f"{k}: {v}" for k, v in summary["splits"].items())
     typer.echo(f"wrote {out}: {summary['images']} images, {summary['boxes']} boxes ({splits})")
@@ -484,7 +476,7 @@ def data_servo_frames(
     """
     _check_range("--n", n, 1)
     _check_range("--every", every, 1)
-    _check_out(out, "new")
+    _check_out(out, "new", protocol or [])
     from detservo.sim.frames import record_servo_frames
 
     protocols = protocol or ["paper-100", "grasping-challenge"]
@@ -585,7 +577,7 @@ def train_cmd(
     )
     recipe_path = recipe or Path("training/fast.yaml")
     out = out or Path("runs") / recipe_path.stem
-    _check_out(out)
+    _check_out(out, inputs=[data] if resume else [data, recipe, _file_named(weights)])
     cfg = load_recipe(recipe) if recipe is not None or not resume else None
     result = run_training(
         data,
@@ -646,7 +638,13 @@ def eval_cmd(
     Example: `detservo eval --predictions dets.json --data datasets/mine --conventions all`
     """
     _check_range("--threads", threads, 1)
-    _check_out(out)
+    _check_out(out, inputs=[*(model or []), predictions, data])
+    if write_card:
+        from detservo.export.card import card_path
+
+        for m in model or []:
+            if m.suffix == ".onnx":
+                _check_out(card_path(m), "file")
     import json
 
     from rich.table import Table
@@ -783,7 +781,8 @@ def export_cmd(
 
     if int8 and calib is None:
         raise DetservoError("--int8 needs --calib DIR (images to calibrate on)")
-    check_outputs(out, overwrite, int8=int8)
+    for path in check_outputs(out, overwrite, int8=int8):
+        _check_out(path, "file", [checkpoint, samples, calib, sizes])
     card = export_checkpoint(
         checkpoint,
         out,
@@ -842,6 +841,7 @@ def predict_cmd(
         float | None, typer.Option(help="Score threshold (default: the card's).")
     ] = None,
     threads: Annotated[int | None, typer.Option(help="CPU threads (default: all cores).")] = None,
+    overwrite: Annotated[bool, typer.Option(help="Replace OUT, whole, if it exists.")] = False,
 ):
     """Run an exported model on images, folders or videos.
 
@@ -852,14 +852,20 @@ def predict_cmd(
     are of an unknown type are refused before any work; an image or video that cannot be
     decoded is skipped, named on stderr and recorded in detections.json with its error.
 
+    OUT is written as one folder when the run ends; one that exists is refused unless
+    --overwrite replaces it whole. OUT must not be, contain or lie inside a source (write
+    it beside the image folder).
+
     Example: `detservo predict --model export/fast.onnx shots/ clip.mp4 --out runs/predict`
     """
     _check_range("--score", score, 0, 1)
     _check_range("--threads", threads, 1)
-    _check_out(out)
+    _check_out(out, "new", [model, *sources])
     from detservo.export.predict import predict_sources
 
-    summary = predict_sources(model, sources, out, score_threshold=score, threads=threads)
+    summary = predict_sources(
+        model, sources, out, score_threshold=score, threads=threads, overwrite=overwrite
+    )
     for source, problem in summary["skipped"]:
         typer.echo(f"skipped: {source}: {problem}", err=True)
     skipped = len(summary["skipped"])
@@ -944,7 +950,7 @@ def sim_cmd(
     """
     _check_oracle(miss, noise, false_positives, slip)
     _check_range("--score", score, 0, 1)
-    _check_out(out)
+    _check_out(out, inputs=[_file_named(model), _file_named(robot), _file_named(protocol)])
     import json
 
     from detservo.sim.attempt import run_sim
@@ -1017,7 +1023,7 @@ def bench_cmd(
     _check_range("--workers", workers, 1)
     _check_oracle(miss, noise, false_positives, slip)
     _check_range("--score", score, 0, 1)
-    _check_out(out)
+    _check_out(out, inputs=[_file_named(model), _file_named(robot), _file_named(protocol)])
     import json
 
     from detservo.progress import make_progress
@@ -1091,12 +1097,13 @@ def calibrate_cmd(
     _check_range("--attempts", attempts, 1)
     _check_range("--max-depth", max_depth, 0)
     _check_range("--min-pairs", min_pairs, 1)
-    _check_out(out)
+    _check_out(out, inputs=[model, _file_named(robot), _file_named(protocol)])
     from detservo.export.card import card_path
     from detservo.progress import make_progress
     from detservo.sim.calibrate import calibrate, check_request
 
     check_request(model, max_depth, min_pairs, class_, robot, protocol, attempts)
+    _check_out(card_path(model), "file")  # the calibration is written into the card
     command = "detservo calibrate " + " ".join(sys.argv[2:])
     with make_progress() as prog:
         task_id = prog.add_task("calibrate", total=attempts)
@@ -1137,6 +1144,14 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         typer.echo("interrupted", err=True)
         return 130
+    except OSError as exc:  # a write outside the atomic helpers: a full disk, a read-only one
+        from detservo.outputs import WRITE_ONLY_ERRNOS
+
+        if _state["debug"] or exc.errno not in WRITE_ONLY_ERRNOS:
+            raise
+        where = f"{exc.filename}: " if exc.filename else ""
+        typer.echo(f"error: {where}cannot be written ({exc.strerror})", err=True)
+        return 1
     except typer.TyperException as exc:  # usage errors (bad option, missing argument)
         if not hasattr(exc, "show"):
             raise

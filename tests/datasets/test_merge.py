@@ -72,7 +72,10 @@ def test_merge_refuses_a_source_twice_and_an_existing_output(canonical, tmp_path
     assert r.code == 1 and "dataset given twice" in r.err
     second = _second(tmp_path)
     r = cli("data", "merge", canonical, second, "--out", second)
-    assert r.code == 1 and "the output is one of the sources" in r.err
+    assert r.error_lines == [
+        f"error: {second}: the output is the input {second}; write it elsewhere "
+        "(beside the input is fine)"
+    ]
     (tmp_path / "taken").mkdir()
     r = cli("data", "merge", canonical, second, "--out", tmp_path / "taken")
     assert r.code == 1 and "output exists" in r.err

@@ -29,9 +29,10 @@ def _files(root: Path) -> dict[str, bytes]:
 @pytest.fixture(scope="module")
 def synth_pair(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("synth")
-    synthesize(tmp / "one", 10, seed=7, workers=1, progress=False)
-    synthesize(tmp / "two", 10, seed=7, workers=2, progress=False)
-    return tmp / "one", tmp / "two"
+    one, two = tmp / "one" / "synth", tmp / "two" / "synth"  # one name: one dataset.yaml
+    synthesize(one, 10, seed=7, workers=1, progress=False)
+    synthesize(two, 10, seed=7, workers=2, progress=False)
+    return one, two
 
 
 def test_same_seed_gives_same_bytes_whatever_the_worker_count(synth_pair, tmp_path):

@@ -28,6 +28,7 @@ from detservo.config import to_dict
 from detservo.datasets.canonical import DatasetWriter, copy_split, load
 from detservo.datasets.imageio import write_image
 from detservo.errors import DetservoError
+from detservo.outputs import check_not_in_place
 from detservo.progress import track
 
 
@@ -50,6 +51,7 @@ def augment_dataset(
     the other splits copied untouched (module doc). Returns images written per split."""
     if copies < 1:
         raise DetservoError(f"--copies must be >= 1, got {copies}")
+    check_not_in_place(out, [src, recipe if isinstance(recipe, (str, os.PathLike)) else None])
     dataset = load(src)
     if "train" not in dataset:
         raise DetservoError(

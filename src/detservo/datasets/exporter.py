@@ -13,6 +13,7 @@ from detservo.atomic import atomic_dir
 from detservo.datasets.canonical import load
 from detservo.datasets.formats import coco, darknet, yolo
 from detservo.errors import DetservoError
+from detservo.outputs import check_not_in_place
 
 WRITERS = {"darknet": darknet.write, "yolo": yolo.write, "coco": coco.write}
 
@@ -21,6 +22,7 @@ def export_dataset(root: str | Path, fmt: str, out: str | Path, overwrite: bool 
     """Export the dataset at ``root`` to ``out`` in format ``fmt``; returns ``out``."""
     if fmt not in WRITERS:
         raise DetservoError(f"unknown format '{fmt}' (formats: {', '.join(WRITERS)})")
+    check_not_in_place(out, [root])
     dataset = load(root)
     with atomic_dir(out, overwrite) as tmp:
         WRITERS[fmt](dataset, tmp)

@@ -23,6 +23,7 @@ from detservo.datasets.report import DatasetInvalid, Finding, Report
 from detservo.datasets.source import Source, SourceItem
 from detservo.datasets.spec import DatasetSpec
 from detservo.errors import DetservoError
+from detservo.outputs import check_not_in_place
 from detservo.progress import track
 
 FORMATS = ("darknet", "yolo", "coco")
@@ -158,6 +159,9 @@ def import_dataset(
     if out.exists() and not overwrite:
         raise DetservoError("output exists (pass --overwrite to replace it)", where=out)
     source = read_source(sources, fmt, image_root)
+    check_not_in_place(
+        out, [*sources, image_root, *dict.fromkeys(item.image for item in source.items)]
+    )
     report, good, targets = check_source(source, max_pixels, workers)
     if report.errors and not skip_bad:
         raise DatasetInvalid(

@@ -20,6 +20,7 @@ from pathlib import Path
 from detservo.datasets.canonical import Dataset, DatasetWriter, copy_split, load
 from detservo.datasets.spec import DatasetSpec
 from detservo.errors import DetservoError
+from detservo.outputs import check_not_in_place
 
 
 def _class_line(ds: Dataset) -> str:
@@ -64,8 +65,7 @@ def merge_datasets(
     for k, r in enumerate(resolved):
         if r in resolved[:k]:
             raise DetservoError("dataset given twice", where=roots[k])
-        if Path(out).resolve() == r:
-            raise DetservoError("the output is one of the sources", where=roots[k])
+    check_not_in_place(out, roots)
     datasets = [load(r) for r in roots]
     check_compatible(datasets)
     folders = source_folders(roots)

@@ -29,6 +29,7 @@ from detservo.datasets.canonical import DatasetWriter
 from detservo.datasets.spec import DatasetSpec
 from detservo.errors import ConfigError, DetservoError
 from detservo.geometry.camera import PAPER_INTRINSICS, Camera
+from detservo.outputs import check_not_in_place
 from detservo.resources import shipped
 from detservo.scene.effects import EffectsConfig, apply_effects
 from detservo.scene.labels import compute_labels
@@ -182,8 +183,11 @@ def synthesize(
     overwrite: bool = False,
     progress: bool = True,
     split: str | None = None,
+    name: str | None = None,
 ) -> dict[str, Any]:
-    """Render ``n`` images into a canonical dataset at ``out``; returns a summary.
+    """Render ``n`` images into a canonical dataset at ``out``, named ``name`` (default:
+    ``out``'s folder name, as ``data import`` and ``data merge`` name theirs; the config's
+    own name stays in the provenance); returns a summary.
 
     ``split`` puts every image into that one split instead of the config's fractions
     (a test set rendered with another seed, for instance).
@@ -192,6 +196,7 @@ def synthesize(
         raise DetservoError(f"--n must be >= 1, got {n}")
     if workers < 1:
         raise DetservoError(f"--workers must be >= 1, got {workers}")
+    check_not_in_place(out, [config])
     cfg, base = load_synth_config(config)
     if split is not None:
         if not split or "/" in split or split.startswith("."):
@@ -206,7 +211,7 @@ def synthesize(
         )
     layouts = [load_layout(_resolve_layout(base, name)) for name in cfg.layouts]
     spec = DatasetSpec(
-        cfg.name,
+        name or Path(out).name,
         spec.classes,
         {
             **spec.provenance,
@@ -226,13 +231,13 @@ def synthesize(
     with DatasetWriter(out, spec, overwrite=overwrite) as writer:
         for item in _images(maker, n, workers, progress):
             split = split_of[item.index]
-            name = writer.reserve_name(f"{split}/{item.index:06d}.jpg")
-            path = writer.images_dir / name
+            file_name = writer.reserve_name(f"{split}/{item.index:06d}.jpg")
+            path = writer.images_dir / file_name
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_bytes(item.jpeg)
             writer.add_image(
                 split,
-                name,
+                file_name,
                 cfg.camera.width,
                 cfg.camera.height,
                 item.boxes,

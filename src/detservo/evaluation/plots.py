@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from detservo.atomic import atomic_file
+
 
 def _plt():
     import matplotlib
@@ -35,7 +37,8 @@ def plot_pr_curves(
     ax.grid(alpha=0.3)
     ax.legend(loc="lower left")
     fig.tight_layout()
-    fig.savefig(path)
+    with atomic_file(path) as tmp:
+        fig.savefig(tmp, format="png")
     plt.close(fig)
 
 
@@ -62,5 +65,6 @@ def plot_confusion(matrix: np.ndarray, names: list[str], title: str, path: Path)
             )
     ax.set_title(title)
     fig.tight_layout()
-    fig.savefig(path)
+    with atomic_file(path) as tmp:
+        fig.savefig(tmp, format="png")
     plt.close(fig)

@@ -16,8 +16,15 @@ cannot be decoded (a corrupt image, a video without a readable frame) is skipped
 record is ``{"source", "frame": 0, "error"}``, without image or detections.
 
 A source that does not exist, has an unknown suffix, is a folder without images or a
-video OpenCV cannot open is refused before the model is loaded, and nothing is written.
-Files under ``out`` are never taken as sources (``predict shots/ --out shots/drawn``).
+video OpenCV cannot open is refused before the model is loaded, and nothing is written;
+so is an ``out`` that is, contains or lies inside a source or the model
+(``predict shots/ --out shots/drawn``: write it beside, ``--out shots-drawn``).
+
+``out`` is written as one folder (:func:`detservo.atomic.atomic_dir`): the drawn frames
+and ``detections.json`` appear together when the run ends, or not at all. An ``out``
+that exists is refused unless ``overwrite``, which replaces it whole, so the frames of
+an earlier run never lie beside the detections of another; of two runs into one new
+``out`` at once, the second to finish is refused.
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ import cv2
 
 from detservo.datasets.imageio import IMAGE_SUFFIXES, image_files
 from detservo.errors import DetservoError
+from detservo.outputs import check_not_in_place
 
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm")
 
@@ -44,18 +52,10 @@ class Item:
     drawn: PurePosixPath  # image: the drawn file; video: the folder of its frames
 
 
-def _is_under(path: Path, folder: Path) -> bool:
-    try:
-        Path(os.path.abspath(path)).relative_to(os.path.abspath(folder))
-    except ValueError:
-        return False
-    return True
-
-
-def _expand(source: Path, out: Path) -> list[tuple[Path, bool]]:
+def _expand(source: Path) -> list[tuple[Path, bool]]:
     """(path, is video) for one source argument; refuses what cannot be a source."""
     if source.is_dir():
-        paths = [p for p in image_files(source) if not _is_under(p, out)]
+        paths = image_files(source)
         if not paths:
             raise DetservoError("no images in folder", where=source)
         return [(p, False) for p in paths]
@@ -91,10 +91,9 @@ def _claim(name: PurePosixPath, taken: set[str]) -> PurePosixPath:
     return candidate
 
 
-def plan_sources(sources: list[Path], out: str | Path) -> list[list[Item]]:
+def plan_sources(sources: list[Path]) -> list[list[Item]]:
     """The items of each source argument with their unique drawn names (see module doc)."""
-    out = Path(out)
-    expanded = [_expand(Path(s), out) for s in sources]
+    expanded = [_expand(Path(s)) for s in sources]
     roots = [
         os.path.abspath(s) if Path(s).is_dir() else os.path.dirname(os.path.abspath(s))
         for s in sources
@@ -142,18 +141,35 @@ def predict_sources(
     out: str | Path,
     score_threshold: float | None = None,
     threads: int | None = None,
+    overwrite: bool = False,
 ) -> dict:
     """Run the model on every frame of ``sources``; write the drawn frames and
-    ``detections.json`` into ``out``. Returns ``{"frames", "detections", "skipped":
-    [(source, message)]}`` (the sources skipped, see module doc)."""
-    from detservo.atomic import atomic_file
+    ``detections.json`` as the folder ``out`` (replacing it whole with ``overwrite``).
+    Returns ``{"frames", "detections", "skipped": [(source, message)]}`` (the sources
+    skipped, see module doc)."""
+    from detservo.atomic import atomic_dir
+
+    out = Path(out)
+    check_not_in_place(out, [model_path, *sources])
+    plan = plan_sources(sources)
+    with atomic_dir(out, overwrite) as tmp:
+        return _predict_into(tmp, model_path, sources, plan, score_threshold, threads)
+
+
+def _predict_into(
+    tmp: Path,
+    model_path: str | Path,
+    sources: list[Path],
+    plan: list[list[Item]],
+    score_threshold: float | None,
+    threads: int | None,
+) -> dict:
+    """The work of :func:`predict_sources`, written into the folder ``tmp``."""
     from detservo.datasets.draw import draw_boxes
     from detservo.datasets.imageio import write_image
     from detservo.export.runtime import OnnxModel
     from detservo.progress import track
 
-    out = Path(out)
-    plan = plan_sources(sources, out)
     model = OnnxModel(model_path, threads=threads, score_threshold=score_threshold)
     names = model.class_names
     records: list[dict] = []
@@ -168,7 +184,7 @@ def predict_sources(
                     n_det += len(d)
                     n_frames += 1
                     drawn = draw_boxes(rgb, d.boxes, d.class_ids.tolist(), names, d.scores.tolist())
-                    write_image(out / drawn_name, drawn)
+                    write_image(tmp / drawn_name, drawn)
                     records.append(
                         {
                             "source": label,
@@ -191,7 +207,5 @@ def predict_sources(
                 problem = exc.problem if exc.where == label else str(exc)
                 skipped.append((label, problem))
                 records.append({"source": label, "frame": 0, "error": problem})
-    out.mkdir(parents=True, exist_ok=True)
-    with atomic_file(out / "detections.json") as tmp:
-        tmp.write_text(json.dumps(records, indent=1), encoding="utf-8")
+    (tmp / "detections.json").write_text(json.dumps(records, indent=1), encoding="utf-8")
     return {"frames": n_frames, "detections": n_det, "skipped": skipped}

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from detservo.atomic import atomic_file
 from detservo.errors import DetservoError
 from detservo.servo.robot import load_robot
 from detservo.sim.bench import _detector, bench_config, load_protocol
@@ -65,7 +66,8 @@ def run_sim(
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         p = out / "sim.json"
-        p.write_text(json.dumps(res.to_json(), indent=1), encoding="utf-8")
+        with atomic_file(p) as tmp:
+            tmp.write_text(json.dumps(res.to_json(), indent=1), encoding="utf-8")
         paths.append(p)
         from detservo.sim.plots import plot_run
 

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from detservo.atomic import atomic_file
 from detservo.errors import DetservoError
 from detservo.export.runtime import box_iou_one
 
@@ -269,8 +270,6 @@ def calibrate(
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        from detservo.atomic import atomic_file
-
         with atomic_file(out / "calibration.json", overwrite=True) as tmp:
             rows = [p.__dict__ | {"width_ratio": p.width_ratio} for p in pairs]
             by_task = ratios_by_task(pairs, names, max_depth)
@@ -304,5 +303,6 @@ def plot_width_ratios(pairs: list[BoxPair], names: list[str], block: dict, path:
         ax.set_ylim(0.7, 1.3)
     axes[0][0].set_ylabel("box width / true width")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_file(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)

@@ -27,6 +27,7 @@ import numpy as np
 from detservo.datasets.canonical import DatasetWriter
 from detservo.datasets.spec import DatasetSpec
 from detservo.errors import DetservoError
+from detservo.outputs import check_not_in_place
 from detservo.progress import make_progress
 from detservo.resources import shipped
 from detservo.scene.labels import compute_labels
@@ -79,6 +80,7 @@ def record_servo_frames(
         raise DetservoError(f"--every must be at least 1, got {every}")
     if not protocols:
         raise DetservoError("name at least one protocol")
+    check_not_in_place(out, protocols)
     robot = load_robot()
     cfg = bench_config(render=True)
     loaded = [load_protocol(name) for name in protocols]
@@ -131,7 +133,10 @@ def record_servo_frames(
                 name = writer.reserve_name(f"{split}/{k:04d}_{j:03d}.png")
                 path = writer.images_dir / name
                 path.parent.mkdir(parents=True, exist_ok=True)
-                cv2.imwrite(str(path), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+                ok, png = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+                if not ok:
+                    raise DetservoError("PNG encoding failed", where=path)
+                path.write_bytes(png.tobytes())
                 writer.add_image(
                     split,
                     name,

@@ -15,6 +15,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from detservo.atomic import atomic_file
 from detservo.scene.world import MPS_LENGTH_X, MPS_WIDTH_Y
 
 STATE_COLOURS = {
@@ -40,6 +41,12 @@ def _plt():
     except ImportError:
         return None
     return plt
+
+
+def _savefig(fig, path: Path) -> None:
+    """Write ``fig`` as the PNG ``path``, whole or not at all (:func:`atomic_file`)."""
+    with atomic_file(path) as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
 
 
 def machine_outline(pose) -> np.ndarray:
@@ -79,7 +86,7 @@ def plot_run(result, machine_poses: dict, out_dir: Path) -> list[Path]:
     ax.set_title(f"{result.task}: {result.outcome} in {result.time_s:.1f} s")
     ax.legend(fontsize=8)
     paths.append(out_dir / "trajectory.png")
-    fig.savefig(paths[-1], dpi=110, bbox_inches="tight")
+    _savefig(fig, paths[-1])
     plt.close(fig)
 
     be = np.array([c.base_error for c in tr])
@@ -102,7 +109,7 @@ def plot_run(result, machine_poses: dict, out_dir: Path) -> list[Path]:
         a.legend(fontsize=7, loc="upper right")
         a.grid(alpha=0.3)
     paths.append(out_dir / "errors.png")
-    fig.savefig(paths[-1], dpi=110, bbox_inches="tight")
+    _savefig(fig, paths[-1])
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(8, 1.8))
@@ -129,7 +136,7 @@ def plot_run(result, machine_poses: dict, out_dir: Path) -> list[Path]:
     ax.set_xlabel("t (s)")
     ax.set_title("state timeline")
     paths.append(out_dir / "states.png")
-    fig.savefig(paths[-1], dpi=110, bbox_inches="tight")
+    _savefig(fig, paths[-1])
     plt.close(fig)
     return paths
 
@@ -156,7 +163,7 @@ def figure5(vs_rows, ol_rows, path: Path) -> bool:
     ax.set_ylabel("time (s)")
     ax.grid(alpha=0.3)
     ax.legend()
-    fig.savefig(path, dpi=110, bbox_inches="tight")
+    _savefig(fig, path)
     plt.close(fig)
     return True
 

@@ -38,12 +38,30 @@ FORMAT = "detservo-checkpoint/1"
 RESUME_KEYS = ("optimizer", "epoch", "step", "best_map", "stale", "history", "rng", "recipe")
 _ZIP_MAGIC = b"PK\x03\x04"
 _PICKLE_PROTOCOL = 0x80
+_TORCH_WRITE_FAILED = re.compile(
+    r"inline_container|PytorchStreamWriter|file write failed|cannot be opened"
+)
 _CODE_WORDS = re.compile(r"GLOBAL|global|reduce|REDUCE|BUILD|allowlist|add_safe_globals")
 
 
 def save_checkpoint(path: str | Path, state: dict[str, Any]) -> None:
+    """Write ``state`` to ``path``, whole or not at all (:func:`detservo.atomic.atomic_file`).
+
+    A write that fails (a full disk, a read-only folder) is one DetservoError naming
+    ``path``, which is left as it was: an OSError through the atomic helper, and torch's
+    own report of a failed write (a RuntimeError from its zip writer, inline_container.cc)
+    here."""
     with atomic_file(path) as tmp:
-        torch.save({"format": FORMAT, **state}, tmp)
+        try:
+            torch.save({"format": FORMAT, **state}, tmp)
+        except RuntimeError as exc:
+            if not _TORCH_WRITE_FAILED.search(str(exc)):
+                raise
+            raise DetservoError(
+                f"cannot be written (torch: {_first_line(exc)}; is the disk full?); "
+                "nothing was written to it",
+                where=path,
+            ) from None
 
 
 def load_checkpoint(path: str | Path, resume: bool = False) -> dict[str, Any]:

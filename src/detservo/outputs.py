@@ -1,0 +1,146 @@
+"""The checks every command makes on its outputs before any work, and the one line a failed
+write becomes.
+
+**In place.** :func:`check_not_in_place` refuses an output that *is* one of the command's
+inputs, *contains* one (replacing the output would delete it) or lies *inside* an input
+folder (the output would be written into what is being read). An output beside an input
+(a sibling folder, a file in the folder of an input file) is fine. Paths are compared
+twice, as written (made absolute, ``..`` removed) and resolved (symbolic links followed),
+so neither a link to the input nor a link inside it slips through.
+
+**Writable.** :func:`check_writable` refuses an output that cannot be created: a folder
+that is a file, a file that is a folder, a broken link, a parent that takes no new
+entries (read-only, no permission). :func:`check_output` makes both checks.
+
+**Failed writes.** :func:`write_failure` turns the ``OSError`` of a write (a full disk,
+an exceeded quota, a read-only file system, a refused permission) into a
+:class:`~detservo.errors.DetservoError` naming the output; :mod:`detservo.atomic` raises
+it after removing its temporary, so the output is either complete or as it was before.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import tempfile
+from collections.abc import Iterable
+from pathlib import Path
+
+from detservo.errors import DetservoError
+
+# errors only a write can raise
+WRITE_ONLY_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG})
+PERMISSION_ERRNOS = frozenset({errno.EACCES, errno.EPERM})
+
+
+def _forms(path: str | os.PathLike) -> tuple[Path, Path]:
+    """``path`` as written (absolute, normalised) and resolved (links followed)."""
+    return Path(os.path.abspath(path)), Path(os.path.realpath(path))
+
+
+def _within(inner: Path, outer: Path) -> bool:
+    """Whether ``inner`` is ``outer`` or lies below it (both absolute)."""
+    return inner == outer or outer in inner.parents
+
+
+def in_place_problem(out: str | os.PathLike, source: str | os.PathLike) -> str | None:
+    """How ``out`` overlaps the input ``source`` ("is", "contains", "lies inside"), or None
+    when it does not (beside it, or elsewhere)."""
+    is_dir = os.path.isdir(source)
+    for o, s in zip(_forms(out), _forms(source), strict=True):
+        if o == s:
+            return "is"
+        if o in s.parents:
+            return "contains"
+        if is_dir and s in o.parents:
+            return "lies inside"
+    return None
+
+
+def check_not_in_place(
+    out: str | os.PathLike | None, inputs: Iterable[str | os.PathLike | None]
+) -> None:
+    """Refuse (one line naming both) an ``out`` that is, contains or lies inside one of
+    ``inputs``; None entries, inputs that do not exist and a None ``out`` are skipped."""
+    if out is None:
+        return
+    for source in inputs:
+        if source is None or not os.path.lexists(source):
+            continue  # not a path (a shipped name, "oracle", "coco"): nothing to overwrite
+        problem = in_place_problem(out, source)
+        if problem is not None:
+            raise DetservoError(
+                f"the output {problem} the input {source}; write it elsewhere "
+                "(beside the input is fine)",
+                where=out,
+            )
+
+
+def check_writable(path: str | os.PathLike | None, kind: str = "folder") -> None:
+    """Refuse an output that cannot be written, before a command starts its work.
+
+    ``kind``: "folder", written into (it or its nearest existing parent must take new
+    entries); "file" or "new" (a file or a folder written beside it, then renamed into
+    place: its parent, or that parent's nearest existing parent, must take new entries).
+    Whether a folder takes new entries is probed by creating an empty temporary folder in
+    it and removing it at once. None: no output asked for.
+    """
+    if path is None:
+        return
+    path = Path(path)
+    if path.is_symlink() and not path.exists():
+        raise DetservoError("is a broken symbolic link", where=path)
+    if path.exists():
+        if kind == "file" and path.is_dir():
+            raise DetservoError("is a folder, not a file", where=path)
+        if kind != "file" and not path.is_dir():
+            raise DetservoError("exists and is not a folder", where=path)
+    folder = path if kind == "folder" and path.is_dir() else path.parent
+    while not (folder.exists() or folder.is_symlink()) and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        raise DetservoError(f"cannot be written: {folder} is not a folder", where=path)
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".detservo-write-check-", dir=folder))
+    except OSError as exc:
+        raise DetservoError(
+            f"cannot be written: nothing can be created in {folder} ({exc.strerror})", where=path
+        ) from None
+
+
+def check_output(
+    out: str | os.PathLike | None,
+    inputs: Iterable[str | os.PathLike | None] = (),
+    kind: str = "folder",
+) -> None:
+    """:func:`check_writable` and :func:`check_not_in_place`: the checks of every writer."""
+    check_not_in_place(out, inputs)
+    check_writable(out, kind)
+
+
+def write_failure(
+    exc: BaseException, out: str | os.PathLike, tmp: str | os.PathLike | None = None
+) -> DetservoError | None:
+    """The one-line error for ``exc`` raised while writing ``out`` (through its temporary
+    ``tmp``), or None when ``exc`` is not a failed write.
+
+    A full disk, a quota, a read-only file system or a file too large are failed writes
+    whatever file they name; a refused permission is one when it names ``out``, ``tmp``,
+    something inside them or one of their parents (not an input that could not be read).
+    """
+    if not isinstance(exc, OSError) or exc.errno is None:
+        return None
+    name = exc.filename
+    if exc.errno not in WRITE_ONLY_ERRNOS:
+        if exc.errno not in PERMISSION_ERRNOS or name is None:
+            return None
+        targets = [Path(os.path.abspath(p)) for p in (out, tmp) if p is not None]
+        named = Path(os.path.abspath(name))
+        if not any(_within(named, t) or _within(t, named) for t in targets):
+            return None
+    detail = exc.strerror or os.strerror(exc.errno)
+    if name is not None and tmp is not None:
+        named, base = os.path.abspath(name), os.path.abspath(tmp)
+        if named != base and _within(Path(named), Path(base)):
+            detail += f", writing {Path(os.path.relpath(named, base)).as_posix()}"
+    return DetservoError(f"cannot be written ({detail}); nothing was written to it", where=out)
