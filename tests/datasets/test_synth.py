@@ -115,6 +115,24 @@ def test_cli_writes_a_dataset_and_rejects_a_misspelt_key(tmp_path, capsys):
     assert "view.distnce" in err and str(bad) in err
 
 
+def test_the_dataset_is_named_after_out_as_import_and_merge_name_theirs(tmp_path, cli):
+    from detservo.datasets.importer import import_dataset
+    from detservo.datasets.toy import write_toy_darknet
+
+    imported = tmp_path / "mine"
+    import_dataset(write_toy_darknet(tmp_path / "dark", n=4, seed=1), "darknet", imported)
+    assert load(imported).spec.name == "mine"
+    out = tmp_path / "shots-1"
+    assert cli("data", "synth", "--out", out, "--n", "2", "--workers", "1").code == 0
+    spec = load(out).spec
+    assert spec.name == "shots-1"
+    assert spec.provenance["config"]["name"] == load_synth_config(None)[0].name  # kept
+    named = tmp_path / "named"
+    r = cli("data", "synth", "--out", named, "--n", "2", "--workers", "1", "--name", "rig-a")
+    assert r.code == 0, r.err
+    assert load(named).spec.name == "rig-a"
+
+
 def test_a_killed_run_leaves_no_dataset_at_out(tmp_path):
     import signal
     import subprocess
