@@ -370,3 +370,14 @@ def test_a_read_only_output_folder_is_refused_up_front(canonical, tmp_path, cli,
     _read_only(monkeypatch, ro)
     r = cli("data", "export", canonical, "--format", "yolo", "--out", ro / "x")
     assert f"nothing can be created in {ro} ({READ_ONLY})" in _one_line(r, ro / "x")
+
+
+@pytest.mark.parametrize("fails", [0, 2], ids=["the-model", "the-card"])
+def test_export_on_a_full_disk_leaves_no_model_without_its_card(
+    ssd_checkpoint, full_disk, cli, fails
+):
+    disk = full_disk(after=fails)  # writes: the traced graph, it with metadata, the card
+    out = disk / "m.onnx"
+    r = cli("export", ssd_checkpoint, "--out", out)
+    assert NO_SPACE in _one_line(r, out if fails == 0 else disk / "m.json")
+    _nothing_left(disk)

@@ -10,6 +10,8 @@ fails the export and leaves no file); write the card with the file's sha256.
 An existing ``NAME.onnx`` or ``NAME.json`` is refused before any work unless
 ``overwrite`` is given; without it the files are also published with a rename that
 refuses a target another writer created meanwhile (:func:`detservo.atomic.atomic_file`).
+The card is written before the model is renamed into place, and removed if that fails,
+so a failed write (a full disk) leaves no model without its card.
 """
 
 from __future__ import annotations
@@ -344,14 +346,24 @@ def export_checkpoint(
         score_threshold,
     )
     validate_robot_fields(card, where=checkpoint)
-    with atomic_file(out, overwrite=overwrite) as tmp_onnx:
-        trace_to_onnx(model, graph_kind, width, height, tmp_onnx)
-        add_metadata(tmp_onnx, onnx_metadata(card))
-        card["sha256"] = sha256_file(tmp_onnx)
-        parity = check_parity(model, tmp_onnx, card, frames)
-        card["parity"] = {
-            **parity.to_json(),
-            "samples": str(samples) if samples else "seeded noise frames",
-        }
-    write_card(card_path(out), card, overwrite=overwrite)
+    card_file = card_path(out)
+    card_written = False
+    try:
+        with atomic_file(out, overwrite=overwrite) as tmp_onnx:
+            trace_to_onnx(model, graph_kind, width, height, tmp_onnx)
+            add_metadata(tmp_onnx, onnx_metadata(card))
+            card["sha256"] = sha256_file(tmp_onnx)
+            parity = check_parity(model, tmp_onnx, card, frames)
+            card["parity"] = {
+                **parity.to_json(),
+                "samples": str(samples) if samples else "seeded noise frames",
+            }
+            # the card first, the model when it is in place: a failed write of either
+            # (a full disk) leaves no model without its card
+            write_card(card_file, card, overwrite=overwrite)
+            card_written = True
+    except BaseException:
+        if card_written and not overwrite:
+            card_file.unlink(missing_ok=True)
+        raise
     return card
