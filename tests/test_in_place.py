@@ -193,3 +193,35 @@ def test_report_files_inside_the_source_are_refused(canonical, cli):
     r = cli("data", "validate", canonical, "--json", canonical / "annotations" / "train.json")
     _one_line(r, canonical / "annotations" / "train.json", canonical)
     assert _snapshot(canonical) == before
+
+
+# the other writers: the check runs before any model is loaded or attempt simulated
+
+
+def test_train_refuses_a_run_folder_inside_its_dataset(canonical, cli):
+    recipe = Path(__file__).resolve().parents[1] / "training" / "fast.yaml"
+    out = canonical / "run"
+    r = cli("train", "--data", canonical, "--recipe", recipe, "--weights", "none", "--out", out)
+    _one_line(r, out, canonical)
+    assert not out.exists()
+
+
+def test_eval_refuses_an_out_inside_its_dataset(canonical, tmp_path, cli):
+    predictions = tmp_path / "dets.json"
+    predictions.write_text("[]")
+    out = canonical / "eval"
+    r = cli("eval", "--predictions", predictions, "--data", canonical, "--out", out)
+    _one_line(r, out, canonical)
+    assert not out.exists()
+
+
+def test_sim_and_bench_refuse_an_out_holding_the_model(tmp_path, cli):
+    folder = tmp_path / "export"
+    folder.mkdir()
+    model = folder / "m.onnx"
+    model.write_bytes(b"not loaded: refused before")
+    r = cli("sim", "--model", model, "--task", "pick:C-BS:output", "--out", folder)
+    _one_line(r, folder, model)
+    r = cli("bench", "--model", model, "--attempts", "1", "--out", folder)
+    _one_line(r, folder, model)
+    assert sorted(p.name for p in folder.iterdir()) == ["m.onnx"]

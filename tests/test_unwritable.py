@@ -381,3 +381,14 @@ def test_export_on_a_full_disk_leaves_no_model_without_its_card(
     r = cli("export", ssd_checkpoint, "--out", out)
     assert NO_SPACE in _one_line(r, out if fails == 0 else disk / "m.json")
     _nothing_left(disk)
+
+
+def test_split_on_a_full_disk_keeps_the_annotations_as_they_were(canonical, full_disk, cli):
+    dataset = canonical.parent / "disk" / "ds"
+    shutil.copytree(canonical, dataset)
+    full_disk(after=1)  # one split's annotations written, then the disk is full
+    before = _files(dataset)
+    r = cli("data", "split", dataset, "--seed", "3")
+    assert NO_SPACE in _one_line(r, dataset / "annotations")
+    assert _files(dataset) == before
+    assert sorted(p.name for p in dataset.iterdir()) == ["annotations", "dataset.yaml", "images"]
