@@ -225,3 +225,17 @@ def test_sim_and_bench_refuse_an_out_holding_the_model(tmp_path, cli):
     r = cli("bench", "--model", model, "--attempts", "1", "--out", folder)
     _one_line(r, folder, model)
     assert sorted(p.name for p in folder.iterdir()) == ["m.onnx"]
+
+
+def test_export_refuses_to_write_its_model_over_the_samples(ssd_checkpoint, tmp_path, cli):
+    samples = tmp_path / "samples"
+    samples.mkdir()
+    out = samples / "m.onnx"
+    r = cli("export", ssd_checkpoint, "--out", out, "--samples", samples)
+    _one_line(r, out, samples)
+    assert list(samples.iterdir()) == []
+    checkpoint = tmp_path / "weights" / "best.pt"
+    checkpoint.parent.mkdir()
+    checkpoint.write_bytes(ssd_checkpoint.read_bytes())
+    r = cli("export", checkpoint, "--out", checkpoint.with_suffix(".onnx"))
+    assert r.code == 0, r.err  # beside the checkpoint

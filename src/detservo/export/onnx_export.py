@@ -34,6 +34,7 @@ from detservo.export.card import (
     validate_robot_fields,
     write_card,
 )
+from detservo.outputs import check_not_in_place
 
 OPSET = 17
 GRAPH_CHOICE = {
@@ -320,7 +321,8 @@ def export_checkpoint(
     from detservo.export.torch_model import load_torch_model
 
     out = Path(out)
-    check_outputs(out, overwrite)
+    for path in check_outputs(out, overwrite):
+        check_not_in_place(path, [checkpoint, samples, sizes])
     if box_voting_iou is not None and not 0 < box_voting_iou <= 1:
         raise DetservoError(f"box voting IoU must be in (0, 1], got {box_voting_iou}")
     if score_threshold is not None and not 0 < score_threshold < 1:
