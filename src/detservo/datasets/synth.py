@@ -218,7 +218,8 @@ def synthesize(
             "source": "detservo data synth",
             "command": f"detservo data synth --n {n} --seed {seed}"
             + (f" --config {config}" if config is not None else "")
-            + (f" --split {split}" if split else ""),
+            + (f" --split {split}" if split else "")
+            + (f" --name {name}" if name else ""),
             "seed": seed,
             "n": n,
             "config": to_dict(cfg),
