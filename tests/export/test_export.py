@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import onnx
@@ -187,6 +188,34 @@ def test_int8_keeps_box_head_float_and_loads(exported, toy_ds):
     assert card["quantisation"]["calibration"]["images"] == 8
     dets = OnnxModel(q, score_threshold=0.01)(np.zeros((120, 160, 3), np.uint8))
     assert dets.boxes.shape[1] == 4
+
+
+@pytest.mark.parametrize("fails", ["card", "model"])
+def test_int8_on_a_full_disk_leaves_no_model_without_its_card(exported, toy_ds, tmp_path, fails):
+    import errno
+    import shutil
+
+    from detservo.export import quantize
+
+    path, _ = exported
+    folder = tmp_path / "disk"
+    folder.mkdir()
+    fp32 = folder / path.name
+    shutil.copy(path, fp32)
+    shutil.copy(path.with_suffix(".json"), folder / path.with_suffix(".json").name)
+    full = OSError(errno.ENOSPC, "No space left on device")
+
+    def no_space(*args, **kwargs):
+        raise full
+
+    with pytest.MonkeyPatch.context() as mp:
+        if fails == "card":
+            mp.setattr(quantize, "write_card", no_space)
+        else:
+            mp.setattr(Path, "replace", no_space)
+        with pytest.raises(OSError, match="No space"):
+            quantize.quantize_export(fp32, toy_ds / "images", measure_speed=False)
+    assert sorted(p.name for p in folder.iterdir()) == sorted([fp32.name, f"{fp32.stem}.json"])
 
 
 def test_preprocessing_matches_torchvision_resize(exported):

@@ -90,22 +90,30 @@ def quantize_export(
         )
         add_metadata(tmp_out, onnx_metadata(card))
         card["sha256"] = sha256_file(tmp_out)
-        tmp_out.replace(out)
-    int8 = OnnxModel(out, card=card, threads=threads)
-    speed = compare_speed(fp32, int8, frames[0]) if measure_speed else None
-    card["parity"] = agreement(fp32, int8, frames[:8])
-    card["quantisation"] = {
-        "format": "QDQ static, weights int8 per channel, activations uint8, MinMax",
-        "calibration": {"source": str(calib), "images": len(frames)},
-        "quantised_nodes": len(nodes),
-        "kept_float": "box regression head, anchor decoding, softmax"
-        if graph == "ssd-raw"
-        else "RPN, RoI heads, box decoding, NMS",
-        "fp32_model": onnx_path.name,
-        "speed": speed,
-    }
-    card["eval"] = None
-    write_card(card_path(out), card)
+        int8 = OnnxModel(tmp_out, card=card, threads=threads)
+        speed = compare_speed(fp32, int8, frames[0]) if measure_speed else None
+        card["parity"] = agreement(fp32, int8, frames[:8])
+        card["quantisation"] = {
+            "format": "QDQ static, weights int8 per channel, activations uint8, MinMax",
+            "calibration": {"source": str(calib), "images": len(frames)},
+            "quantised_nodes": len(nodes),
+            "kept_float": "box regression head, anchor decoding, softmax"
+            if graph == "ssd-raw"
+            else "RPN, RoI heads, box decoding, NMS",
+            "fp32_model": onnx_path.name,
+            "speed": speed,
+        }
+        card["eval"] = None
+        del int8
+        # the card first, the model when it is in place: a failed write of either (a full
+        # disk) leaves no model without its card
+        card_file = card_path(out)
+        write_card(card_file, card)
+        try:
+            tmp_out.replace(out)
+        except BaseException:
+            card_file.unlink(missing_ok=True)
+            raise
     return card
 
 
