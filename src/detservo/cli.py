@@ -465,6 +465,9 @@ def data_servo_frames(
         ),
     ] = None,
     overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
+    name: Annotated[
+        str | None, typer.Option(help="Dataset name (default: OUT's folder name).")
+    ] = None,
 ):
     """Record what the gripper camera sees in simulated attempts, as a labelled dataset.
 
@@ -482,7 +485,14 @@ def data_servo_frames(
     protocols = protocol or ["paper-100", "grasping-challenge"]
     command = "detservo data servo-frames " + " ".join(sys.argv[3:])
     counts = record_servo_frames(
-        out, n, every=every, seed=seed, protocols=protocols, overwrite=overwrite, command=command
+        out,
+        n,
+        every=every,
+        seed=seed,
+        protocols=protocols,
+        overwrite=overwrite,
+        command=command,
+        name=name,
     )
     typer.echo(
         f"wrote {out}: {counts['frames']} frames of {counts['attempts']} attempts "

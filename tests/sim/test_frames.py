@@ -23,7 +23,7 @@ def test_servo_frames_dataset_keeps_attempts_whole_and_repeats_itself(tmp_path, 
     assert r.code == 0, r.err
     assert "wrote" in r.out and "12 frames" in r.out
     ds = load(tmp_path / "a")
-    assert ds.spec.name == "rcll-servo-frames"
+    assert ds.spec.name == "a"  # named after --out, as the other dataset writers name theirs
     assert [c.name for c in ds.spec.classes] == ["workpiece", "conveyor", "slide"]
     assert ds.spec.provenance["every"] == 40
     records = _records(tmp_path / "a")
@@ -41,8 +41,9 @@ def test_servo_frames_dataset_keeps_attempts_whole_and_repeats_itself(tmp_path, 
     assert len(split_of_attempt) >= 2  # 12 frames at every 40th need more than one attempt
     assert sum(len(d["annotations"]) for d in records.values()) > 0
 
-    r = cli("data", "servo-frames", "--out", tmp_path / "b", *args)
+    r = cli("data", "servo-frames", "--out", tmp_path / "b", *args, "--name", "frames-b")
     assert r.code == 0, r.err
+    assert load(tmp_path / "b").spec.name == "frames-b"
     for split in records:
         a = (tmp_path / "a" / "annotations" / f"{split}.json").read_text()
         b = (tmp_path / "b" / "annotations" / f"{split}.json").read_text()

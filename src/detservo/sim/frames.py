@@ -71,8 +71,10 @@ def record_servo_frames(
     protocols: Sequence[str] = ("paper-100", "grasping-challenge"),
     overwrite: bool = False,
     command: str = "",
+    name: str | None = None,
 ) -> dict[str, int]:
-    """Write ``n`` servo frames as a canonical dataset at ``out``; returns the counts
+    """Write ``n`` servo frames as a canonical dataset at ``out``, named ``name`` (default:
+    ``out``'s folder name, as the other dataset writers name theirs); returns the counts
     (``frames``, ``attempts``, ``duplicates`` skipped)."""
     if n < 1:
         raise DetservoError(f"--n must be at least 1, got {n}")
@@ -99,7 +101,7 @@ def record_servo_frames(
         "every": every,
         "protocols": list(protocols),
     }
-    spec = DatasetSpec("rcll-servo-frames", base.classes, provenance)
+    spec = DatasetSpec(name or Path(out).name, base.classes, provenance)
     written = duplicates = done = 0
     seen: set[bytes] = set()
     with DatasetWriter(out, spec, overwrite=overwrite) as writer, make_progress() as progress:
