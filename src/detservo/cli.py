@@ -506,7 +506,8 @@ def train_cmd(
     recipe: Annotated[
         Path | None,
         typer.Option(
-            help="Training recipe (YAML; default training/fast.yaml, with --resume the run's own)."
+            help="Training recipe (YAML). Default: the fast tier's fast.yaml, shipped with "
+            "detservo (the same file as training/fast.yaml); with --resume, the run's own."
         ),
     ] = None,
     model: Annotated[
@@ -515,8 +516,9 @@ def train_cmd(
     weights: Annotated[
         str | None,
         typer.Option(
-            help="coco | none | a checkpoint (.pt) | an exported SSD model (.onnx, card beside "
-            "it) (overrides the recipe)."
+            help="coco | none | a checkpoint (.pt) | an fp32 export (.onnx, card beside it) "
+            "of an ssd-raw or torchvision-full graph: SSDlite exports and FCOS "
+            "(torchvision-full) exports, not INT8 ones (overrides the recipe)."
         ),
     ] = None,
     train: Annotated[
@@ -541,8 +543,10 @@ def train_cmd(
     resume: Annotated[
         bool,
         typer.Option(
-            help="Continue the run in OUT from weights/last.pt, under its saved recipe "
-            "(--epochs, --workers and --precision may change; other changes are refused)."
+            help="Continue the run in OUT from weights/last.pt, under its saved recipe: the "
+            "command that started the run, repeated with --resume, continues it "
+            "(--epochs, --workers and --precision may change; other changes are refused; "
+            "a finished run has nothing left to do and exits 0)."
         ),
     ] = False,
     force: Annotated[
@@ -556,20 +560,21 @@ def train_cmd(
 
     The run folder (--out, default runs/RECIPE) holds config.yaml (the resolved recipe),
     metrics.csv and train_log.jsonl, curves.png and samples.png, and weights/last.pt and
-    weights/best.pt.
+    weights/best.pt. Ctrl-C stops the run (exit 130) and says how to resume it.
 
     Example: `detservo train --data datasets/rcll-synth --recipe training/fast.yaml --weights none`
 
     On several GPUs, torchrun runs the same command with the same options:
     `torchrun --nproc-per-node 4 -m detservo.cli train --data ...`
     """
+    from detservo.training.loop import TrainingInterrupted
     from detservo.training.loop import train as run_training
-    from detservo.training.recipe import load_recipe
+    from detservo.training.recipe import DEFAULT_RECIPE, MAX_STEPS, RANGES, load_recipe
 
-    _check_range("--epochs", epochs, 1)
-    _check_range("--batch-size", batch_size, 1)
-    _check_range("--workers", workers, 0)
-    _check_range("--max-steps", max_steps, 1)
+    _check_range("--epochs", epochs, *RANGES["epochs"])
+    _check_range("--batch-size", batch_size, *RANGES["batch_size"])
+    _check_range("--workers", workers, *RANGES["workers"])
+    _check_range("--max-steps", max_steps, 1, MAX_STEPS)
     if train is not None and train not in ("head", "head+neck", "all"):
         raise DetservoError(f"--train must be head, head+neck or all, not '{train}'")
     if precision is not None and precision not in ("fp32", "bf16", "auto"):
@@ -583,21 +588,50 @@ def train_cmd(
         precision=precision,
         workers=workers,
     )
-    recipe_path = recipe or Path("training/fast.yaml")
-    out = out or Path("runs") / recipe_path.stem
+    out = out or Path("runs") / (recipe or DEFAULT_RECIPE).stem
     _check_out(out)
     cfg = load_recipe(recipe) if recipe is not None or not resume else None
-    result = run_training(
-        data,
-        cfg,
-        out,
-        resume=resume,
-        force=force,
-        explicit_train=train is not None,
-        max_steps_per_epoch=max_steps,
-        overrides=overrides,
-    )
+    if cfg is not None and model is not None:
+        try:
+            cfg.replace(model=model)
+        except DetservoError as exc:
+            raise DetservoError(f"--model {model}: {exc.problem}") from None
+    try:
+        result = run_training(
+            data,
+            cfg,
+            out,
+            resume=resume,
+            force=force,
+            explicit_train=train is not None,
+            max_steps_per_epoch=max_steps,
+            overrides=overrides,
+        )
+    except TrainingInterrupted as stop:
+        given = {"--max-steps": max_steps, "--force": force}
+        if stop.checkpoint is None:
+            again = _train_command(data, out, {"--recipe": recipe, **overrides, **given})
+            typer.echo(f"{stop.describe()}; start it over with: {again}", err=True)
+        else:
+            kept = {"--epochs": epochs, "--workers": workers, "--precision": precision}
+            again = _train_command(data, out, {**kept, **given, "--resume": True})
+            typer.echo(f"{stop.describe()}; resume with: {again}", err=True)
+        raise typer.Exit(130) from None
     typer.echo(result.summary())
+
+
+def _train_command(data: Path, out: Path, options: dict) -> str:
+    """``detservo train --data DATA --out OUT`` with the ``options`` given (None: left out;
+    True: a flag; a recipe key such as ``batch_size``: its ``--batch-size`` option)."""
+    import shlex
+
+    words = ["detservo", "train", "--data", str(data), "--out", str(out)]
+    for key, value in options.items():
+        if value is None or value is False:
+            continue
+        flag = key if key.startswith("--") else f"--{key.replace('_', '-')}"
+        words += [flag] if value is True else [flag, str(value)]
+    return shlex.join(words)
 
 
 @app.command("eval")

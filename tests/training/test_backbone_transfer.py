@@ -8,7 +8,8 @@ import torch
 from detservo.datasets.canonical import load
 from detservo.errors import ConfigError, DetservoError
 from detservo.training.backbone_transfer import SSDLITE_BN_EPS, ssdlite_backbone_as_fpn_body
-from detservo.training.loop import init_weights, train
+from detservo.training.init_weights import init_weights
+from detservo.training.loop import train
 from detservo.training.onnx_weights import unfold_onnx
 from detservo.training.registry import adapt_state_dict, build_model, set_roi_samples
 from tests.training.test_onnx_weights import _frames, _inputs
@@ -116,7 +117,7 @@ def test_roi_samples_sets_the_box_heads_sample_per_image():
     assert int(positives[1].sum()) == 4  # torchvision's positive fraction 0.25 caps them
     with pytest.raises(DetservoError, match="R-CNN models only"):
         set_roi_samples(build_model(SSD, 3, 320), 16)
-    with pytest.raises(ConfigError, match="roi_samples must be >= 1"):
+    with pytest.raises(ConfigError, match=r"roi_samples must be in \[1, 100000\]"):
         recipe(model=RCNN, roi_samples=0)
 
 

@@ -10,7 +10,8 @@ from detservo.errors import DetservoError
 from detservo.export.torch_model import load_torch_model
 from detservo.training.backbone_transfer import ssdlite_backbone_as_fpn_body
 from detservo.training.fcos_mobilenet import LITE_NAME, NAME, STRIDES
-from detservo.training.loop import init_weights, train
+from detservo.training.init_weights import init_weights
+from detservo.training.loop import train
 from detservo.training.registry import adapt_state_dict, build_model, coco_state_dict
 from tests.training.test_backbone_transfer import SSD, _random_ssdlite
 from tests.training.test_training import recipe

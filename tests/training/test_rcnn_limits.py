@@ -43,5 +43,5 @@ def test_proposals_are_refused_for_ssd_models_and_under_one():
         set_inference_limits(ssd, 0.001, 100, proposals=50)
     with pytest.raises(DetservoError, match="must be >= 1"):
         set_inference_limits(build_model(RCNN, 3, 96), 0.001, 100, proposals=0)
-    with pytest.raises(ConfigError, match="proposals must be >= 1"):
+    with pytest.raises(ConfigError, match=r"proposals must be in \[1, 100000\]"):
         recipe(model=RCNN, proposals=0)

@@ -13,6 +13,7 @@ from detservo.errors import DetservoError
 from detservo.training import loop
 from detservo.training.checkpoint import load_checkpoint
 from detservo.training.loop import train
+from detservo.training.resume import recipe_from_checkpoint
 from detservo.training.schedule import learning_rate
 from tests.training.test_training import TINY_RECIPE
 
@@ -47,7 +48,7 @@ def _no_plots():
 @pytest.fixture(scope="module")
 def _one_epoch_master(_tiny_master, tmp_path_factory):
     run = tmp_path_factory.mktemp("one-epoch") / "run"
-    train(_tiny_master, loop._recipe_from(BASE), run, max_steps_per_epoch=1)
+    train(_tiny_master, recipe_from_checkpoint(BASE), run, max_steps_per_epoch=1)
     return run
 
 
@@ -70,14 +71,21 @@ def test_a_run_interrupted_in_its_first_epoch_starts_over(tiny, tmp_path, monkey
     recipe, run = recipe_file(tmp_path), tmp_path / "run"
     with monkeypatch.context() as patch:
         interrupt_first_step(patch)
-        assert run_cli(cli, tiny, recipe, run).code == 130
+        r = run_cli(cli, tiny, recipe, run)
+    assert r.code == 130
+    assert r.err.strip().splitlines()[-1] == (
+        "interrupted in epoch 1's training, before the run's first checkpoint: nothing saved; "
+        f"start it over with: detservo train --data {tiny} --out {run} --recipe {recipe} "
+        "--max-steps 1"
+    )
     assert sorted(p.name for p in run.iterdir()) == ["config.yaml", "train_log.jsonl", "weights"]
     assert list((run / "weights").iterdir()) == []
     r = run_cli(cli, tiny, recipe, run, "--resume")
     assert r.code == 1
     assert r.error_lines == [
-        f"error: {run / 'weights' / 'last.pt'}: no checkpoint to resume: the run stopped "
-        "before its first epoch ended; run the same command without --resume to start it over"
+        f"error: {run / 'weights' / 'last.pt'}: no checkpoint to resume: the run was "
+        "interrupted in epoch 1's training, before its first checkpoint; run the same command "
+        "without --resume to start it over"
     ]
     r = run_cli(cli, tiny, recipe, run)
     assert r.code == 0, r.err
@@ -98,10 +106,49 @@ def test_a_run_interrupted_in_its_first_epoch_starts_over(tiny, tmp_path, monkey
     assert sorted(p.name for p in mine.iterdir()) == ["notes.txt"]
 
 
+def test_ctrl_c_in_the_first_validation_is_told_as_such(tiny, tmp_path, monkeypatch, cli):
+    recipe, run = recipe_file(tmp_path), tmp_path / "run"
+
+    def stop(self, row):
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as patch:
+        patch.setattr(loop.Trainer, "validate", stop)
+        r = run_cli(cli, tiny, recipe, run)
+    assert r.code == 130
+    assert (
+        r.err.strip()
+        .splitlines()[-1]
+        .startswith(
+            "interrupted in epoch 1's validation, before the run's first checkpoint: nothing saved"
+        )
+    )
+    r = run_cli(cli, tiny, recipe, run, "--resume")
+    assert r.error_lines == [
+        f"error: {run / 'weights' / 'last.pt'}: no checkpoint to resume: the run was "
+        "interrupted in epoch 1's validation, before its first checkpoint; run the same "
+        "command without --resume to start it over"
+    ]
+
+
+def test_ctrl_c_after_a_checkpoint_says_where_the_run_stands(tiny, one_epoch_run, cli, monkeypatch):
+    run = one_epoch_run
+    with monkeypatch.context() as patch:
+        interrupt_first_step(patch)
+        r = cli("train", "--data", tiny, "--out", run, "--resume", "--epochs", 3, "--max-steps", 1)
+    assert r.code == 130
+    last = run / "weights" / "last.pt"
+    assert r.err.strip().splitlines()[-1] == (
+        f"interrupted in epoch 2's training; {last} holds epoch 1 of 3; resume with: "
+        f"detservo train --data {tiny} --out {run} --epochs 3 --max-steps 1 --resume"
+    )
+    assert load_checkpoint(last)["epoch"] == 1
+
+
 def test_val_every_zero_is_refused_before_the_run_starts(tiny, tmp_path, cli):
     recipe, run = recipe_file(tmp_path, val_every=0), tmp_path / "run"
     r = run_cli(cli, tiny, recipe, run)
-    assert r.error_lines == [f"error: {recipe}: val_every must be >= 1, got 0"]
+    assert r.error_lines == [f"error: {recipe}: val_every must be in [1, 100000], got 0"]
     assert not run.exists()
 
 
@@ -117,7 +164,7 @@ def test_resume_with_epochs_trains_on_to_them_on_the_new_schedule(tiny, one_epoc
     assert ckpt["epoch"] == 3 and ckpt["step"] == 3 and ckpt["recipe"]["epochs"] == 3
     rows = ckpt["history"]
     assert [row["epoch"] for row in rows] == [1, 2, 3]
-    resumed = loop._recipe_from(ckpt["recipe"])
+    resumed = recipe_from_checkpoint(ckpt["recipe"])
     # the rates after the resume are those of a run planned for 3 epochs from the start
     for step, row in ((1, rows[1]), (2, rows[2])):
         lr = learning_rate(step, 3, 1, resumed.optimizer.lr, resumed.schedule)
@@ -199,14 +246,23 @@ def test_resume_refuses_a_recipe_with_other_values_and_other_data(
 @pytest.mark.parametrize(
     ("extra", "line"),
     [
-        (("--epochs", 0), "error: --epochs must be >= 1, got 0"),
-        (("--epochs", -1), "error: --epochs must be >= 1, got -1"),
-        (("--batch-size", 0), "error: --batch-size must be >= 1, got 0"),
-        (("--workers", -2), "error: --workers must be >= 0, got -2"),
-        (("--max-steps", -1), "error: --max-steps must be >= 1, got -1"),
-        (("--max-steps", 0), "error: --max-steps must be >= 1, got 0"),
+        (("--epochs", 0), "error: --epochs must be in [1, 100000], got 0"),
+        (("--epochs", -1), "error: --epochs must be in [1, 100000], got -1"),
+        (("--batch-size", 0), "error: --batch-size must be in [1, 1024], got 0"),
+        (("--batch-size", 100000), "error: --batch-size must be in [1, 1024], got 100000"),
+        (("--workers", -2), "error: --workers must be in [0, 256], got -2"),
+        (("--max-steps", -1), "error: --max-steps must be in [1, 10000000], got -1"),
+        (("--max-steps", 0), "error: --max-steps must be in [1, 10000000], got 0"),
     ],
-    ids=["epochs-0", "epochs-neg", "batch-0", "workers-neg", "max-steps-neg", "max-steps-0"],
+    ids=[
+        "epochs-0",
+        "epochs-neg",
+        "batch-0",
+        "batch-huge",
+        "workers-neg",
+        "max-steps-neg",
+        "max-steps-0",
+    ],
 )
 def test_out_of_range_options_are_refused_before_any_work(tiny, tmp_path, cli, extra, line):
     recipe, run = recipe_file(tmp_path), tmp_path / "run"
@@ -217,9 +273,14 @@ def test_out_of_range_options_are_refused_before_any_work(tiny, tmp_path, cli, e
 
 def test_out_of_range_recipe_values_name_the_file(tiny, tmp_path, cli):
     for key, value, problem in [
-        ("workers", -2, "workers must be >= 0, got -2"),
-        ("batch_size", 0, "batch_size must be >= 1, got 0"),
-        ("patience", 0, "patience must be >= 1, got 0"),
+        ("workers", -2, "workers must be in [0, 256], got -2"),
+        ("batch_size", 0, "batch_size must be in [1, 1024], got 0"),
+        ("patience", 0, "patience must be in [1, 100000], got 0"),
+        ("input_size", 1000000, "input_size must be in [1, 4096], got 1000000"),
+        ("epochs", 10**9, "epochs must be in [1, 100000], got 1000000000"),
+        ("optimizer", {"lr": 50.0}, "key 'optimizer': lr must be in (0, 10.0], got 50.0"),
+        ("model", "resnet9000", "model 'resnet9000' is not a detection model detservo builds"),
+        ("anchor_scales", [0.5, 0.1], "anchor_scales must satisfy 0 < min < max <= 1"),
         ("schedule", {"min_lr_factor": 2.0}, "key 'schedule': min_lr_factor must be in [0, 1]"),
     ]:
         recipe = recipe_file(tmp_path, **{key: value})
@@ -228,7 +289,7 @@ def test_out_of_range_recipe_values_name_the_file(tiny, tmp_path, cli):
         assert r.error_lines[0].startswith(f"error: {recipe}: {problem}")
     assert not (tmp_path / "run").exists()
     with pytest.raises(DetservoError, match="max steps per epoch must be >= 1, got -1"):
-        train(tiny, loop._recipe_from(BASE), tmp_path / "api", max_steps_per_epoch=-1)
+        train(tiny, recipe_from_checkpoint(BASE), tmp_path / "api", max_steps_per_epoch=-1)
     assert not (tmp_path / "api").exists()
 
 

@@ -228,7 +228,7 @@ def test_checkpoint_with_other_classes_needs_explicit_train(tiny, tmp_path):
 def test_a_recipe_for_other_classes_trains_a_new_class_head(tiny, tmp_path):
     from detservo.datasets import load
     from detservo.training.checkpoint import model_state
-    from detservo.training.loop import init_weights
+    from detservo.training.init_weights import init_weights
 
     run = tmp_path / "r"
     train(tiny, recipe(epochs=1), run, max_steps_per_epoch=1)

@@ -4,7 +4,9 @@
 the open-loop baseline's parameters); ``worlds/``: machine layouts of the RCLL field;
 ``benchmarks/``: the protocols of ``detservo bench``; ``datasets/``: the RCLL dataset spec
 (``rcll.yaml``: class names and physical sizes) and the default config of
-``detservo data synth`` (``rcll-synth.yaml``). A user's own file is passed by path
+``detservo data synth`` (``rcll-synth.yaml``); ``training/``: the default recipe of
+``detservo train`` (``fast.yaml``, with the ``augment-synth.yaml`` it names), the same
+files as the repository's ``training/`` holds. A user's own file is passed by path
 wherever a shipped name is accepted.
 """
 
@@ -15,5 +17,6 @@ from pathlib import Path
 
 
 def shipped(kind: str) -> Path:
-    """The folder of the shipped ``kind`` files (``robots``, ``worlds``, ``benchmarks``, ``datasets``)."""
+    """The folder of the shipped ``kind`` files (``robots``, ``worlds``, ``benchmarks``, ``datasets``,
+    ``training``)."""
     return Path(str(files(__name__) / kind))

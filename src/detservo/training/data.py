@@ -31,8 +31,30 @@ def to_target(boxes: np.ndarray, labels: np.ndarray) -> dict[str, torch.Tensor]:
     }
 
 
+def pass_seed(seed: int, epoch: int, kind: int, index: int | None = None) -> int:
+    """A 63-bit seed mixed from the run's ``seed``, the ``epoch``, the ``kind`` of pass over
+    the data (:data:`TRAINING_PASS`, :data:`BATCHNORM_PASS`) and, for one image's
+    augmentation, its ``index`` (``numpy.random.SeedSequence``: distinct inputs give
+    independent streams)."""
+    entropy = [seed, epoch, kind] + ([] if index is None else [index])
+    return int(np.random.SeedSequence(entropy).generate_state(2, np.uint64)[0] >> np.uint64(1))
+
+
+TRAINING_PASS = 0
+"""The ``kind`` of :func:`pass_seed` for an epoch's training batches."""
+BATCHNORM_PASS = 1
+"""The ``kind`` of :func:`pass_seed` for the batches that re-estimate BatchNorm statistics."""
+
+
 class DetectionDataset(torch.utils.data.Dataset):
-    """A split (optionally through an augmentation recipe) as torchvision inputs."""
+    """A split (optionally through an augmentation recipe) as torchvision inputs.
+
+    With augmentation, image ``i`` of a pass is augmented from the stream
+    ``pass_seed(seed, epoch, kind, i)`` (:meth:`set_pass` sets epoch and kind; the data
+    loader's worker processes get them with their copy of the dataset, at each new
+    iterator): what an image becomes depends on neither the worker that reads it nor on
+    what the process drew before, so a resumed run replays an epoch exactly.
+    """
 
     def __init__(self, split: Split, augment: str | Path | None = None, seed: int = 0):
         self.split = split
@@ -42,12 +64,21 @@ class DetectionDataset(torch.utils.data.Dataset):
 
             self.source = AugmentedSplit(split, augment, seed=seed)
         self.seed = seed
+        self.epoch, self.kind = 0, TRAINING_PASS
+
+    def set_pass(self, epoch: int, kind: int) -> None:
+        """The pass (0-based ``epoch``, ``kind``) the next iterator reads."""
+        self.epoch, self.kind = epoch, kind
 
     def __len__(self) -> int:
         return len(self.split)
 
     def __getitem__(self, index: int):
-        sample = self.source[index] if self.source is not self.split else self.split.sample(index)
+        if self.source is self.split:
+            sample = self.split.sample(index)
+        else:
+            self.source.reseed(pass_seed(self.seed, self.epoch, self.kind, index))
+            sample = self.source[index]
         return (
             to_tensor(sample.image),
             to_target(sample.boxes, sample.labels),

@@ -8,10 +8,9 @@ the scheduled learning rate; then validation (darknet-style mAP at IoU 0.5 and
 after ``patience`` validations without improvement. Without a val split nothing is
 validated and ``best.pt`` is the epoch of the lowest mean training loss.
 
-The run folder: a new run needs a new or empty folder, or one an earlier run left
-before its first checkpoint (no ``weights/*.pt``: it is started over); a folder that
-holds a checkpoint is continued only with ``resume``, under the recipe saved in
-``last.pt`` (:func:`resumed_recipe` says what may change).
+Where a run starts and how it continues (the run folder, ``--resume``) is
+:mod:`detservo.training.resume`; where its weights come from,
+:mod:`detservo.training.init_weights`.
 """
 
 from __future__ import annotations
@@ -33,32 +32,27 @@ import torch.utils.data
 import yaml
 
 from detservo.config import to_dict
-from detservo.datasets.canonical import Dataset, load
-from detservo.errors import ConfigError, DetservoError
+from detservo.datasets.canonical import load
+from detservo.errors import DetservoError
 from detservo.evaluation.metrics import darknet_block, evaluate, group_by_class
-from detservo.training import distributed
-from detservo.training.backbone_transfer import has_fpn_body, ssdlite_backbone_as_fpn_body
+from detservo.training import distributed, resume
 from detservo.training.batchnorm import recalibrate_batchnorm
-from detservo.training.checkpoint import (
-    FORMAT,
-    annotations_hash,
-    load_checkpoint,
-    model_state,
-    save_checkpoint,
+from detservo.training.checkpoint import annotations_hash, save_checkpoint
+from detservo.training.data import (
+    BATCHNORM_PASS,
+    TRAINING_PASS,
+    DetectionDataset,
+    check_split_for_training,
+    collate,
+    pass_seed,
 )
-from detservo.training.data import DetectionDataset, check_split_for_training, collate
 from detservo.training.ema import WeightAverage
 from detservo.training.freeze import apply_freeze, batchnorm_layers, train_mode
+from detservo.training.init_weights import init_weights
 from detservo.training.plots import plot_curves, plot_samples
 from detservo.training.precision import autocast_dtype
 from detservo.training.recipe import TrainRecipe
-from detservo.training.registry import (
-    adapt_state_dict,
-    build_model,
-    coco_state_dict,
-    set_inference_limits,
-    set_roi_samples,
-)
+from detservo.training.registry import build_model, set_inference_limits, set_roi_samples
 from detservo.training.schedule import learning_rate
 from detservo.training.split_predictions import predict_split
 
@@ -114,232 +108,27 @@ class TrainResult:
         )
 
 
-RESUME_MAY_CHANGE = ("epochs", "workers", "precision")
-"""Recipe values a resumed run may change: how far it trains, and how the same
-computation is run (data loader processes, numeric precision)."""
+class TrainingInterrupted(KeyboardInterrupt):
+    """Ctrl-C (SIGINT) during a run: ``during`` says where (``"in epoch 2's training"``),
+    ``epochs_saved`` how many epochs ``weights/last.pt`` holds (0: none written)."""
 
-RESUME_REASONS = {
-    "model": "the checkpoint holds that model's weights",
-    "weights": "a resumed run starts from its own last.pt, not from other weights",
-    "train": "the frozen layers and the optimiser's parameters were set up for it",
-    "batch_size": "the optimiser state, the data order and the step count were made at it",
-    "input_size": "the model was built and trained at it",
-    "input_width": "the model was built and trained at it",
-    "anchor_scales": "the box head was trained against those anchors",
-    "optimizer": "the optimiser state was made with it",
-    "schedule": "the learning rates so far followed it",
-}
+    def __init__(self, run_dir: Path, during: str, epochs_saved: int, epochs: int):
+        super().__init__(during)
+        self.run_dir, self.during = run_dir, during
+        self.epochs_saved, self.epochs = epochs_saved, epochs
 
-RUN_FILES = {"config.yaml", "train_log.jsonl", "metrics.csv", "curves.png", "samples.png"}
-"""What a run writes besides ``weights/``."""
+    @property
+    def checkpoint(self) -> Path | None:
+        return self.run_dir / "weights" / "last.pt" if self.epochs_saved else None
 
-
-def resumed_recipe(
-    saved: TrainRecipe,
-    given: TrainRecipe | None,
-    overrides: Mapping[str, Any],
-    where,
-    epochs_done: int,
-) -> TrainRecipe:
-    """The recipe a resumed run continues under: the ``saved`` one, with the values in
-    :data:`RESUME_MAY_CHANGE` taken from ``overrides`` (command-line values) or ``given``
-    (a recipe passed again). Any other difference is refused, with the reason.
-
-    More or fewer epochs are safe because the learning rate is a pure function of the
-    optimiser step and the planned total (:mod:`detservo.training.schedule`): from the
-    resumed step on, the run follows the schedule of a run planned for the new number of
-    epochs (a step schedule's milestones are epochs and do not move; a cosine is
-    re-spread over the new total, so its rate at the resumed step changes once).
-    """
-    saved_values = to_dict(saved)
-    changes: dict[str, Any] = {}
-    sources = []
-    if given is not None:
-        sources.append(("the recipe", to_dict(given)))
-    sources.append(("the command line", {k: v for k, v in overrides.items() if v is not None}))
-    for source, values in sources:
-        for key, value in values.items():
-            if value == saved_values[key]:
-                continue
-            if key in RESUME_MAY_CHANGE:
-                changes[key] = value
-                continue
-            flag = f"--{key.replace('_', '-')} {value}" if source == "the command line" else None
-            asked = flag or f"{key} {value!r} in {source}"
-            reason = RESUME_REASONS.get(key, "the run so far was trained with it")
-            raise DetservoError(
-                f"--resume continues the run under its saved recipe: {asked} differs from the "
-                f"run's {saved_values[key]!r} ({reason}); start a new run in another --out "
-                "to change it",
-                where=where,
-            )
-    epochs = changes.get("epochs")
-    if epochs is not None and epochs < epochs_done:
-        raise DetservoError(
-            f"--epochs {epochs}: the run has already trained {epochs_done} epochs "
-            f"(ask for {epochs_done} or more)",
-            where=where,
-        )
-    try:
-        return saved.replace(**changes)
-    except ConfigError as exc:
-        raise DetservoError(exc.problem, where=where) from None
-
-
-CALIBRATION_IMAGES = 32
-"""Training images on which an ONNX model's BatchNorm statistics are re-estimated."""
-
-
-def init_weights(
-    model: torch.nn.Module, recipe: TrainRecipe, dataset: Dataset, explicit_train: bool
-) -> str:
-    """Load ``recipe.weights`` into ``model``; returns a one-line description."""
-    if recipe.weights == "none":
-        return "random initialisation"
-    if recipe.weights == "coco":
-        copied, kept = adapt_state_dict(model, coco_state_dict(recipe.model))
+    def describe(self) -> str:
+        """Where the run stands, one line."""
+        if self.checkpoint is None:
+            return f"interrupted {self.during}, before the run's first checkpoint: nothing saved"
         return (
-            f"COCO weights ({len(copied)} tensors; class head re-initialised: {len(kept)} tensors)"
+            f"interrupted {self.during}; {self.checkpoint} holds epoch {self.epochs_saved} "
+            f"of {self.epochs}"
         )
-    if str(recipe.weights).lower().endswith(".onnx"):
-        return _init_from_onnx(model, recipe, dataset, explicit_train)
-    ckpt = load_checkpoint(recipe.weights)
-    new_head = bool(ckpt.get("spec")) and _check_classes(
-        [c["name"] for c in ckpt["spec"]["classes"]],
-        dataset,
-        recipe,
-        explicit_train,
-        recipe.weights,
-    )
-    if ckpt.get("format") == FORMAT and ckpt.get("model_name") == recipe.model:
-        _check_anchors((ckpt.get("recipe") or {}).get("anchor_scales"), recipe, recipe.weights)
-    copied, kept = _fit_state(model, model_state(ckpt), new_head)
-    return f"{recipe.weights} ({len(copied)} tensors copied, {len(kept)} re-initialised)"
-
-
-def _fit_state(
-    model: torch.nn.Module, state: dict[str, torch.Tensor], new_class_head: bool = False
-) -> tuple[list[str], list[str]]:
-    """``adapt_state_dict``, with an SSDlite backbone renamed first when ``model`` is an
-    R-CNN with an FPN body (:mod:`detservo.training.backbone_transfer`), and without the
-    class head when ``new_class_head`` (:func:`without_class_head`)."""
-    if new_class_head:
-        state = without_class_head(state)
-    if has_fpn_body(model):
-        state = ssdlite_backbone_as_fpn_body(state, model) or state
-    return adapt_state_dict(model, state)
-
-
-def _check_classes(
-    theirs: list[str],
-    dataset: Dataset,
-    recipe: TrainRecipe,
-    explicit_train: bool,
-    where,
-    source: str = "checkpoint",
-) -> bool:
-    """Whether the weights' classes ``theirs`` differ from the dataset's, so that a new
-    class head is trained (:func:`without_class_head`); raises unless the recipe
-    (``other_classes: new_head``) or an explicit ``--train`` asks for one."""
-    if theirs == dataset.class_names:
-        return False
-    if recipe.other_classes != "new_head" and not explicit_train:
-        raise DetservoError(
-            f"{source} classes {theirs} differ from the dataset's {dataset.class_names}; "
-            "pass --train head|head+neck|all (or set other_classes: new_head in the recipe) "
-            "to train a new class head",
-            where=where,
-        )
-    return True
-
-
-CLASS_HEAD_KEYS = ("classification_head", "roi_heads.box_predictor.cls_score")
-"""Parameter-name parts of the class head (SSD, RetinaNet, FCOS: every layer of the
-classification head; Faster R-CNN: the class scoring layer)."""
-
-
-def without_class_head(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    """``state`` less its class head: weights trained on other classes give the features
-    and the box regression, never the scores of classes that happen to share an index."""
-    return {k: v for k, v in state.items() if not any(part in k for part in CLASS_HEAD_KEYS)}
-
-
-def _check_anchors(theirs: list[float] | None, recipe: TrainRecipe, where) -> None:
-    ours = list(recipe.anchor_scales) if recipe.anchor_scales is not None else None
-    if theirs != ours:
-        raise DetservoError(
-            f"checkpoint was trained with anchor_scales {theirs}, the recipe has "
-            f"{ours}: its box head would decode against other anchors",
-            where=where,
-        )
-
-
-def _init_from_onnx(
-    model: torch.nn.Module, recipe: TrainRecipe, dataset: Dataset, explicit_train: bool
-) -> str:
-    """Weights from an exported model and its card (:mod:`detservo.training.onnx_weights`),
-    BatchNorm re-estimated on training images."""
-    from detservo.export.card import card_path, read_card
-    from detservo.training.onnx_weights import check_trainable, unfold_onnx
-
-    where = recipe.weights
-    if not Path(where).is_file():
-        raise DetservoError("ONNX model not found", where=where)
-    card = read_card(card_path(where))
-    check_trainable(card, where)  # before any model is built
-    source_name = str(card.get("model_name"))
-    backbone_only = source_name != recipe.model
-    if backbone_only and not (source_name.startswith("ssdlite") and has_fpn_body(model)):
-        raise DetservoError(
-            f"the model is a {source_name}, the recipe trains a {recipe.model} "
-            "(an SSDlite export gives its backbone only to an R-CNN with an FPN body)",
-            where=where,
-        )
-    new_head = _check_classes(
-        [c["name"] for c in card["classes"]], dataset, recipe, explicit_train, where, "model"
-    )
-    made_with = (card.get("provenance") or {}).get("recipe")
-    if made_with is not None and not backbone_only:
-        _check_anchors(made_with.get("anchor_scales"), recipe, where)
-    # the source's own anchors: the unfolded graph is checked against the file's boxes
-    anchor_scales = (
-        (made_with or {}).get("anchor_scales") if backbone_only else recipe.anchor_scales
-    )
-    width, height = int(card["input"]["width"]), int(card["input"]["height"])
-    source = build_model(  # a torchvision-full graph's input is the resize of its shorter side
-        source_name,
-        len(card["classes"]),
-        height,
-        tuple(anchor_scales) if anchor_scales else None,
-        input_width=width if width != height and card["graph"] == "ssd-raw" else None,
-    )
-    split = dataset["train"]
-    picks = np.unique(np.linspace(0, len(split) - 1, min(CALIBRATION_IMAGES, len(split))).round())
-    report = unfold_onnx(source, where, [split.read_image(int(i)) for i in picks])
-    copied, kept = _fit_state(model, source.state_dict(), new_head)
-    what = f"{source_name} backbone" if backbone_only else "tensors"
-    return f"{where} ({report.describe()}; {len(copied)} {what} copied, {len(kept)} re-initialised)"
-
-
-def _rng_state(generator: torch.Generator) -> dict:
-    return {
-        "torch": torch.get_rng_state(),
-        "python": random.getstate(),
-        "data": generator.get_state(),
-    }
-
-
-def _set_rng_state(state: dict, generator: torch.Generator) -> None:
-    torch.set_rng_state(state["torch"])
-    random.setstate(state["python"])
-    generator.set_state(state["data"])
-
-
-def _worker_init(_worker_id: int) -> None:
-    info = torch.utils.data.get_worker_info()
-    ds = info.dataset
-    if hasattr(ds.source, "reseed"):
-        ds.source.reseed([ds.seed, info.seed % 2**63])
 
 
 def train(
@@ -358,7 +147,8 @@ def train(
 
     With ``resume`` the run in ``out`` continues under the recipe saved in its last.pt;
     ``recipe`` (None: the saved one) and ``overrides`` may change only what
-    :func:`resumed_recipe` allows.
+    :func:`~detservo.training.resume.resumed_recipe` allows. Ctrl-C raises
+    :class:`TrainingInterrupted`.
     """
     if max_steps_per_epoch is not None and max_steps_per_epoch < 1:
         raise DetservoError(f"max steps per epoch must be >= 1, got {max_steps_per_epoch}")
@@ -384,7 +174,7 @@ class Trainer:
         data: Path,
         recipe: TrainRecipe | None,
         out: Path,
-        resume: bool,
+        resuming: bool,
         force: bool,
         explicit_train: bool,
         overrides: Mapping[str, Any],
@@ -395,24 +185,53 @@ class Trainer:
         self.train_split = self.dataset["train"]
         check_split_for_training(self.train_split, data / "annotations" / "train.json")
         self.val_split = self.dataset.get("val")
+        self.validated = self.val_split is not None and len(self.val_split) > 0
         self.ann_hash = annotations_hash(self.train_split.to_coco())
         self.last_path = out / "weights" / "last.pt"
-        checkpoint = self._checkpoint_to_resume(force) if resume else None
+        checkpoint = resume.checkpoint_to_resume(out, self.ann_hash, force) if resuming else None
+        self.resume_note = self.nothing_left = None
         if checkpoint:
-            saved = _recipe_from(checkpoint["recipe"])
-            recipe = resumed_recipe(saved, recipe, overrides, out, checkpoint["epoch"])
-            self.resume_note = _schedule_note(
+            saved = resume.recipe_from_checkpoint(checkpoint["recipe"])
+            recipe = resume.resumed_recipe(saved, recipe, overrides, out, checkpoint["epoch"])
+            self.resume_note = resume.schedule_note(
                 saved, recipe, checkpoint["step"], checkpoint["epoch"]
             )
+            self.nothing_left = resume.nothing_left(checkpoint, recipe)
         else:
             recipe = recipe.replace(**overrides)
-            self.resume_note = None
-            self._claim_run_folder()
+            resume.claim_run_folder(out, ctx.is_main)
         self.recipe = recipe
+        self.model = self._build_model(recipe)
+        if checkpoint:
+            self.model.load_state_dict(checkpoint.get("train_model", checkpoint["model"]))
+            self.weights_note = f"resumed from {self.last_path}"
+        else:
+            self.weights_note = init_weights(self.model, recipe, self.dataset, explicit_train)
+        self._place_model()
+        self.optimizer = _make_optimizer(self.model, recipe)
+        self.ema = None
+        if recipe.ema is not None:
+            self.ema = WeightAverage(self.model, recipe.ema.decay, recipe.ema.ramp_steps)
+            if checkpoint:
+                self.ema.model.load_state_dict(checkpoint["model"])
+        self.amp_dtype = autocast_dtype(recipe.precision, ctx.device)
+        self.scaler = torch.amp.GradScaler("cuda") if self.amp_dtype == torch.float16 else None
+        self.generator = torch.Generator()
+        self.sampler, self.loader = self._make_loader()
+        self.epoch, self.step, self.best, self.stale, self.history = 0, 0, -math.inf, 0, []
+        self.best_epoch = None
+        if checkpoint:
+            self._restore(checkpoint)
+        self.epochs_saved = self.epoch
+        self.during = "while setting up"
+        self.log = _Log(out, ctx.is_main)
+
+    def _build_model(self, recipe: TrainRecipe) -> torch.nn.Module:
+        """The recipe's model, randomly initialised from the recipe's seed."""
         torch.manual_seed(recipe.seed)
         random.seed(recipe.seed)
         np.random.seed(recipe.seed % 2**32)
-        self.model = build_model(
+        model = build_model(
             recipe.model,
             len(self.names),
             recipe.input_size,
@@ -421,15 +240,15 @@ class Trainer:
             iou_loss=recipe.iou_loss,
         )
         set_inference_limits(
-            self.model, recipe.val_score_threshold, recipe.max_detections, recipe.proposals
+            model, recipe.val_score_threshold, recipe.max_detections, recipe.proposals
         )
         if recipe.roi_samples is not None:
-            set_roi_samples(self.model, recipe.roi_samples)
-        if checkpoint:
-            self.model.load_state_dict(checkpoint.get("train_model", checkpoint["model"]))
-            self.weights_note = f"resumed from {self.last_path}"
-        else:
-            self.weights_note = init_weights(self.model, recipe, self.dataset, explicit_train)
+            set_roi_samples(model, recipe.roi_samples)
+        return model
+
+    def _place_model(self) -> None:
+        """Freeze per the recipe, move the model to the device (and wrap it for DDP)."""
+        recipe, ctx = self.recipe, self.ctx
         self.frozen = apply_freeze(self.model, recipe.train)
         if recipe.batchnorm == "frozen":  # kept in eval mode and not re-estimated, as frozen parts
             self.frozen += batchnorm_layers(self.model)
@@ -440,90 +259,15 @@ class Trainer:
         if ctx.distributed:
             ids = [ctx.device.index] if ctx.device.type == "cuda" else None
             self.net = torch.nn.parallel.DistributedDataParallel(self.model, device_ids=ids)
-        self.optimizer = _make_optimizer(self.model, recipe)
-        self.ema = None
-        if recipe.ema is not None:
-            self.ema = WeightAverage(self.model, recipe.ema.decay, recipe.ema.ramp_steps)
-            if checkpoint:
-                self.ema.model.load_state_dict(checkpoint["model"])
-        self.amp_dtype = autocast_dtype(recipe.precision, ctx.device)
-        self.scaler = torch.amp.GradScaler("cuda") if self.amp_dtype == torch.float16 else None
-        self.generator = torch.Generator().manual_seed(recipe.seed)
-        self.sampler, self.loader = self._make_loader()
-        self.epoch, self.step, self.best, self.stale, self.history = 0, 0, -math.inf, 0, []
-        self.best_epoch = None
-        self.validated = self.val_split is not None and len(self.val_split) > 0
-        if checkpoint:
-            self.optimizer.load_state_dict(checkpoint["optimizer"])
-            self.epoch, self.step, self.stale = (
-                checkpoint["epoch"],
-                checkpoint["step"],
-                checkpoint["stale"],
-            )
-            self.best, self.history = checkpoint["best_map"], checkpoint["history"]
-            self.best_epoch = (
-                checkpoint["best_epoch"]
-                if "best_epoch" in checkpoint
-                else _epoch_scoring(self.history, self.best)
-            )
-            _set_rng_state(checkpoint["rng"], self.generator)
-        self.log = _Log(out, ctx.is_main)
 
-    def _claim_run_folder(self) -> None:
-        """Refuse an ``out`` that holds a checkpoint or other files; clear the files of a
-        run that stopped before its first checkpoint, so that it starts over."""
-        out = self.out
-        if not out.exists():
-            return
-        if not out.is_dir():
-            raise DetservoError("run folder is not a folder", where=out)
-        weights = out / "weights"
-        if weights.is_dir() and any(p.suffix == ".pt" for p in weights.iterdir()):
-            raise DetservoError(
-                "run folder exists (pass --resume to continue it, or choose another --out)",
-                where=out,
-            )
-        stray = sorted(
-            p.name
-            for p in out.iterdir()
-            if p.name not in RUN_FILES and p.name != "weights" and not p.name.startswith(".")
-        )
-        if weights.exists() and not weights.is_dir():
-            stray.insert(0, "weights")
-        elif weights.is_dir():
-            stray += [f"weights/{p.name}" for p in weights.iterdir() if not p.name.startswith(".")]
-        if stray:
-            raise DetservoError(
-                f"--out holds files that are not a run's ({stray[0]}); choose a new or empty "
-                "folder",
-                where=out,
-            )
-        left = [out / n for n in sorted(RUN_FILES) if (out / n).exists()]
-        if left and self.ctx.is_main:
-            for path in left:
-                path.unlink()
-            sys.stderr.write(
-                f"note: {out}: an earlier run stopped before its first checkpoint; starting "
-                "it over\n"
-            )
-
-    def _checkpoint_to_resume(self, force: bool) -> dict:
-        if not self.out.is_dir():
-            raise DetservoError("no run to resume: the folder does not exist", where=self.out)
-        if not self.last_path.is_file():
-            raise DetservoError(
-                "no checkpoint to resume: the run stopped before its first epoch ended; "
-                "run the same command without --resume to start it over",
-                where=self.last_path,
-            )
-        checkpoint = load_checkpoint(self.last_path, resume=True)
-        if checkpoint.get("annotations_hash") != self.ann_hash and not force:
-            raise DetservoError(
-                "the training annotations differ from the ones this run started with "
-                "(annotation hash mismatch); pass --force to resume anyway",
-                where=self.last_path,
-            )
-        return checkpoint
+    def _restore(self, checkpoint: dict) -> None:
+        """The training state of a resumed run: optimiser, counters, history, random states."""
+        self.optimizer.load_state_dict(checkpoint["optimizer"])
+        self.epoch, self.step = checkpoint["epoch"], checkpoint["step"]
+        self.stale, self.best = checkpoint["stale"], checkpoint["best_map"]
+        self.history = checkpoint["history"]
+        self.best_epoch = resume.best_epoch_of(checkpoint)
+        resume.set_rng_state(checkpoint["rng"])
 
     def _make_loader(self):
         recipe, ctx = self.recipe, self.ctx
@@ -544,17 +288,29 @@ class Trainer:
 
     def _loader(self, dataset, **kwargs) -> torch.utils.data.DataLoader:
         """A DataLoader of ``dataset`` with the recipe's batch size and workers."""
-        workers = self.recipe.workers
         return torch.utils.data.DataLoader(
             dataset,
             batch_size=self.recipe.batch_size,
-            num_workers=workers,
+            num_workers=self.recipe.workers,
             collate_fn=collate,
-            worker_init_fn=_worker_init if workers > 0 else None,
             **kwargs,
         )
 
     def run(self, max_steps_per_epoch: int | None = None) -> TrainResult:
+        """Train the epochs left; Ctrl-C raises :class:`TrainingInterrupted`."""
+        if self.nothing_left:
+            if self.ctx.is_main:
+                sys.stderr.write(f"note: {self.nothing_left}\n")
+            return self._result()
+        try:
+            return self._run(max_steps_per_epoch)
+        except KeyboardInterrupt:
+            self.log.event({"event": "interrupted", "during": self.during})
+            raise TrainingInterrupted(
+                self.out, self.during, self.epochs_saved, self.recipe.epochs
+            ) from None
+
+    def _run(self, max_steps_per_epoch: int | None) -> TrainResult:
         recipe = self.recipe
         steps = (
             len(self.loader)
@@ -582,32 +338,41 @@ class Trainer:
                     {"event": "early_stop", "epoch": self.epoch, "best_map50": self.best}
                 )
                 break
+            epoch = self.epoch + 1
+            self.during = f"in epoch {epoch}'s training"
             row = self.train_epoch(steps, steps * recipe.epochs)
-            self.epoch += 1
-            validate = self.epoch % recipe.val_every == 0 or self.epoch == recipe.epochs
+            self.epoch = epoch
+            validate = epoch % recipe.val_every == 0 or epoch == recipe.epochs
+            improved, predictions = False, []
             if validate:
+                self.during = f"in epoch {epoch}'s BatchNorm re-estimation"
                 self.recalibrate()
-            predictions = self.validate(row) if validate else []
-            improved = False
-            if validate:
+                self.during = f"in epoch {epoch}'s validation"
+                predictions = self.validate(row)
                 score = row.get("map50", -row["loss"])
                 improved = score > self.best
                 self.best, self.stale = (score, 0) if improved else (self.best, self.stale + 1)
                 if improved:
-                    self.best_epoch = self.epoch
+                    self.best_epoch = epoch
             self.history.append(row)
+            self.during = f"while saving epoch {epoch}"
             self.save(row, improved, predictions)
             distributed.barrier(self.ctx)
-        best = self.best if self.validated and self.best_epoch is not None else None
+        self.during = "after the last epoch"
+        result = self._result()
         self.log.event(
             {
                 "event": "end",
-                "best_map50": best,
+                "best_map50": result.best_map50,
                 "best_epoch": self.best_epoch,
                 "validated": self.validated,
                 "epochs": len(self.history),
             }
         )
+        return result
+
+    def _result(self) -> TrainResult:
+        best = self.best if self.validated and self.best_epoch is not None else None
         return TrainResult(
             self.out, best, self.history, self.evaluated, self.best_epoch, self.validated
         )
@@ -635,6 +400,9 @@ class Trainer:
         recipe, ctx = self.recipe, self.ctx
         if self.sampler is not None:
             self.sampler.set_epoch(self.epoch)
+        # the data order and each image's augmentation follow from (seed, epoch) alone
+        self.generator.manual_seed(pass_seed(recipe.seed, self.epoch, TRAINING_PASS))
+        self.loader.dataset.set_pass(self.epoch, TRAINING_PASS)
         train_mode(self.net, self.frozen)
         t0 = time.perf_counter()
         seen, loss_sum, n, lr = 0, 0.0, 0, 0.0
@@ -716,10 +484,14 @@ class Trainer:
         """Precise BatchNorm statistics from ``recipe.bn_batches`` training batches (every rank,
         then rank 0's are broadcast), so that eval mode matches what the weights learnt."""
         recipe = self.recipe
+        dataset = self.loader.dataset
+        dataset.set_pass(self.epoch, BATCHNORM_PASS)
         loader = self._loader(
-            self.loader.dataset,
+            dataset,
             shuffle=True,
-            generator=torch.Generator().manual_seed(recipe.seed * 1000 + self.epoch),
+            generator=torch.Generator().manual_seed(
+                pass_seed(recipe.seed, self.epoch, BATCHNORM_PASS)
+            ),
         )
         models = [(self.model, self.frozen)]
         if self.ema is not None:
@@ -773,7 +545,7 @@ class Trainer:
             "best_epoch": self.best_epoch,
             "stale": self.stale,
             "history": self.history,
-            "rng": _rng_state(self.generator),
+            "rng": resume.rng_state(),
             "recipe": to_dict(recipe),
             "spec": self.dataset.spec.to_dict(),
             "annotations_hash": self.ann_hash,
@@ -781,6 +553,7 @@ class Trainer:
         if self.ema is not None:
             state["train_model"] = self.model.state_dict()
         save_checkpoint(self.last_path, state)
+        self.epochs_saved = self.epoch
         if improved:
             save_checkpoint(self.out / "weights" / "best.pt", state)
         self.log.epoch(row)
@@ -817,35 +590,6 @@ def _make_optimizer(model: torch.nn.Module, recipe: TrainRecipe) -> torch.optim.
             params, lr=opt.lr, momentum=opt.momentum, weight_decay=opt.weight_decay
         )
     return torch.optim.AdamW(params, lr=opt.lr, weight_decay=opt.weight_decay)
-
-
-def _epoch_scoring(history: list[dict], best: float) -> int | None:
-    """The epoch whose score (val mAP@0.5, else minus the loss) is ``best``, for
-    checkpoints that do not record it."""
-    for row in history:
-        if row.get("map50", -row["loss"]) == best:
-            return row["epoch"]
-    return None
-
-
-def _schedule_note(saved: TrainRecipe, recipe: TrainRecipe, step: int, epoch: int) -> str | None:
-    """A line for a resumed run whose number of epochs changed, or None."""
-    if saved.epochs == recipe.epochs:
-        return None
-    note = (
-        f"resuming after epoch {epoch}: training to epoch {recipe.epochs} (planned: {saved.epochs})"
-    )
-    if recipe.schedule.kind == "cosine":
-        note += (
-            f"; the cosine learning rate now decays over {recipe.epochs} epochs from step {step} on"
-        )
-    return note
-
-
-def _recipe_from(saved: dict) -> TrainRecipe:
-    from detservo.config import from_dict
-
-    return from_dict(TrainRecipe, saved, where="checkpoint recipe")
 
 
 class _Log:

@@ -1,22 +1,67 @@
 """Training recipes: strict YAML (``training/*.yaml``) -> :class:`TrainRecipe`.
 
-Every key is checked (unknown keys are errors naming the key and the file), and
-every number is checked against its range; the command line may override a few
-(model, weights, train, epochs, batch size, precision, workers).
+Every key is checked (unknown keys are errors naming the key and the file), every
+number against its range (:data:`RANGES`: what one machine can hold, so that a typo
+such as ``input_size: 1000000`` is refused when the recipe is read, before a run
+folder exists), the model name against the models detservo builds; the command line
+may override a few (model, weights, train, epochs, batch size, precision, workers).
+
+A recipe is YAML 1.1 as PyYAML reads it, except that a number in exponent form without
+a dot (``lr: 3e-3``) is a float, as YAML 1.2 and the user who wrote it mean.
+
+:data:`DEFAULT_RECIPE` (``fast.yaml``, the fast tier, with ``augment-synth.yaml``) ships
+inside the package, so ``detservo train`` without ``--recipe`` works from any folder;
+``training/fast.yaml`` and ``training/augment-synth.yaml`` in the repository are the
+same files (a test holds them equal).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from detservo.config import load_config
+import yaml
+
+from detservo.config import SafeLoader, from_dict, read_yaml
 from detservo.errors import ConfigError
+from detservo.resources import shipped
 
 TrainMode = Literal["head", "head+neck", "all"]
+
+DEFAULT_RECIPE = shipped("training") / "fast.yaml"
+"""The recipe of ``detservo train`` without ``--recipe``: the fast tier."""
+
+RANGES: dict[str, tuple[int, int]] = {
+    "epochs": (1, 100_000),
+    "batch_size": (1, 1024),
+    "input_size": (1, 4096),
+    "input_width": (1, 4096),
+    "patience": (1, 100_000),
+    "val_every": (1, 100_000),
+    "bn_batches": (0, 100_000),
+    "workers": (0, 256),
+    "seed": (0, 2**32 - 1),
+    "max_detections": (1, 10_000),
+    "sample_images": (0, 64),
+    "roi_samples": (1, 100_000),
+    "proposals": (1, 100_000),
+}
+"""Allowed [low, high] of the recipe's integers: a 4096 px input side is a 200 MB float
+image, 1024 images a batch, 256 loader processes; beyond that no machine trains."""
+
+MAX_STEPS = 10_000_000
+"""Most optimiser steps a schedule counts (warm-up, EMA ramp)."""
+MAX_LR = 10.0
+"""Largest peak learning rate (a rate above 1 already diverges with SGD and AdamW)."""
+
+
+def _in_range(name: str, value: float, low: float, high: float) -> None:
+    if not low <= value <= high:
+        raise ValueError(f"{name} must be in [{low}, {high}], got {value}")
 
 
 @dataclass(frozen=True)
@@ -29,12 +74,12 @@ class OptimizerConfig:
     weight_decay: float = 4e-5
 
     def __post_init__(self):
-        if not (self.lr > 0 and math.isfinite(self.lr)):
-            raise ValueError(f"lr must be a finite number > 0, got {self.lr}")
+        if not (0 < self.lr <= MAX_LR):
+            raise ValueError(f"lr must be in (0, {MAX_LR}], got {self.lr}")
         if not 0 <= self.momentum < 1:
             raise ValueError(f"momentum must be in [0, 1), got {self.momentum}")
-        if not (self.weight_decay >= 0 and math.isfinite(self.weight_decay)):
-            raise ValueError(f"weight_decay must be a finite number >= 0, got {self.weight_decay}")
+        if not 0 <= self.weight_decay <= 1:
+            raise ValueError(f"weight_decay must be in [0, 1], got {self.weight_decay}")
 
 
 @dataclass(frozen=True)
@@ -51,16 +96,18 @@ class ScheduleConfig:
     gamma: float = 0.1
 
     def __post_init__(self):
-        if self.warmup_iters < 0:
-            raise ValueError(f"warmup_iters must be >= 0, got {self.warmup_iters}")
+        _in_range("warmup_iters", self.warmup_iters, 0, MAX_STEPS)
         if not 0 < self.warmup_factor <= 1:
             raise ValueError(f"warmup_factor must be in (0, 1], got {self.warmup_factor}")
         if not 0 <= self.min_lr_factor <= 1:
             raise ValueError(f"min_lr_factor must be in [0, 1], got {self.min_lr_factor}")
         if not (self.gamma > 0 and math.isfinite(self.gamma)):
             raise ValueError(f"gamma must be a finite number > 0, got {self.gamma}")
-        if any(m < 0 for m in self.milestones):
-            raise ValueError(f"milestones must be epochs >= 0, got {list(self.milestones)}")
+        if any(not 0 <= m <= RANGES["epochs"][1] for m in self.milestones):
+            raise ValueError(
+                f"milestones must be epochs in [0, {RANGES['epochs'][1]}], "
+                f"got {list(self.milestones)}"
+            )
 
 
 @dataclass(frozen=True)
@@ -74,8 +121,7 @@ class EmaConfig:
     def __post_init__(self):
         if not 0 < self.decay < 1:
             raise ValueError(f"ema decay must be in (0, 1), got {self.decay}")
-        if self.ramp_steps < 1:
-            raise ValueError(f"ema ramp_steps must be >= 1, got {self.ramp_steps}")
+        _in_range("ema ramp_steps", self.ramp_steps, 1, MAX_STEPS)
 
 
 @dataclass(frozen=True)
@@ -123,28 +169,45 @@ class TrainRecipe:
     sample_images: int = 8
 
     def __post_init__(self):
-        least = {
-            "epochs": 1,
-            "batch_size": 1,
-            "input_size": 1,
-            "input_width": 1,
-            "patience": 1,
-            "val_every": 1,
-            "bn_batches": 0,
-            "workers": 0,
-            "max_detections": 1,
-            "sample_images": 0,
-            "roi_samples": 1,
-            "proposals": 1,
-        }
-        for name, low in least.items():
+        for name, (low, high) in RANGES.items():
             value = getattr(self, name)
-            if value is not None and value < low:
-                raise ValueError(f"{name} must be >= {low}, got {value}")
+            if value is not None:
+                _in_range(name, value, low, high)
         if not 0 <= self.val_score_threshold <= 1:
             raise ValueError(
                 f"val_score_threshold must be in [0, 1], got {self.val_score_threshold}"
             )
+        self._check_model_keys()
+
+    def _check_model_keys(self) -> None:
+        """The model is one detservo builds; the SSD-only keys are set for SSD models only,
+        within their ranges."""
+        from detservo.training.registry import MIN_SSDLITE_INPUT, available_models
+
+        known = available_models()
+        if self.model not in known:
+            raise ValueError(
+                f"model '{self.model}' is not a detection model detservo builds "
+                f"(torchvision detection models: {', '.join(known)})"
+            )
+        ssdlite = self.model.startswith("ssdlite320")
+        if self.input_width is not None and not ssdlite:
+            raise ValueError(f"input_width applies to SSDlite models only, not {self.model}")
+        if ssdlite:
+            for name in ("input_size", "input_width"):
+                value = getattr(self, name)
+                if value is not None and value < MIN_SSDLITE_INPUT:
+                    raise ValueError(
+                        f"{name} must be >= {MIN_SSDLITE_INPUT} for {self.model}, got {value}"
+                    )
+        if self.anchor_scales is not None:
+            if not self.model.startswith("ssd"):
+                raise ValueError(f"anchor_scales applies to SSD models only, not {self.model}")
+            low, high = self.anchor_scales
+            if not 0 < low < high <= 1:
+                raise ValueError(
+                    f"anchor_scales must satisfy 0 < min < max <= 1, got {[low, high]}"
+                )
 
     def replace(self, **changes: Any) -> TrainRecipe:
         """A copy with the given (not None) values; a value out of range is a ConfigError
@@ -155,9 +218,33 @@ class TrainRecipe:
             raise ConfigError(str(exc)) from None
 
 
-def load_recipe(path: str | Path | dict) -> TrainRecipe:
-    """Load a recipe; a relative ``augment`` path is taken relative to the recipe's folder."""
-    recipe = load_config(TrainRecipe, path)
+class RecipeLoader(SafeLoader):
+    """:class:`detservo.config.SafeLoader` that reads ``3e-3`` (exponent, no dot) as a float."""
+
+
+RecipeLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
+def read_recipe_yaml(path: str | Path) -> Any:
+    """A recipe file's contents: :func:`detservo.config.read_yaml` (its one-line errors for
+    a missing, unreadable or malformed file), then the same text through
+    :class:`RecipeLoader`, which differs only in reading ``3e-3`` as a float."""
+    read_yaml(path)
+    return yaml.load(Path(path).read_text(encoding="utf-8"), Loader=RecipeLoader)
+
+
+def load_recipe(path: str | Path | dict | None = None) -> TrainRecipe:
+    """Load a recipe (None: :data:`DEFAULT_RECIPE`); a relative ``augment`` path is taken
+    relative to the recipe's folder."""
+    if path is None:
+        path = DEFAULT_RECIPE
+    if isinstance(path, dict):
+        return from_dict(TrainRecipe, path, where="<dict>")
+    recipe = from_dict(TrainRecipe, read_recipe_yaml(path) or {}, where=str(path))
     if isinstance(path, (str, Path)) and recipe.augment and not Path(recipe.augment).is_absolute():
         beside = Path(path).parent / recipe.augment
         if beside.exists():

@@ -1,0 +1,167 @@
+"""Weight initialisation of a new run (``recipe.weights``): random, COCO, one of our
+checkpoints or a plain state dict, or an exported ONNX model with its card.
+
+Weights of other classes than the dataset's give the features and the box regression and a
+new class head (:func:`without_class_head`) when the recipe (``other_classes: new_head``)
+or an explicit ``--train`` asks for one; an SSDlite's backbone goes into an R-CNN or FCOS
+with an FPN body (:mod:`detservo.training.backbone_transfer`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from detservo.datasets.canonical import Dataset
+from detservo.errors import DetservoError
+from detservo.training.backbone_transfer import has_fpn_body, ssdlite_backbone_as_fpn_body
+from detservo.training.checkpoint import FORMAT, load_checkpoint, model_state
+from detservo.training.recipe import TrainRecipe
+from detservo.training.registry import adapt_state_dict, build_model, coco_state_dict
+
+CALIBRATION_IMAGES = 32
+"""Training images on which an ONNX model's BatchNorm statistics are re-estimated."""
+
+
+def init_weights(
+    model: torch.nn.Module, recipe: TrainRecipe, dataset: Dataset, explicit_train: bool
+) -> str:
+    """Load ``recipe.weights`` into ``model``; returns a one-line description."""
+    if recipe.weights == "none":
+        return "random initialisation"
+    if recipe.weights == "coco":
+        copied, kept = adapt_state_dict(model, coco_state_dict(recipe.model))
+        return (
+            f"COCO weights ({len(copied)} tensors; class head re-initialised: {len(kept)} tensors)"
+        )
+    if str(recipe.weights).lower().endswith(".onnx"):
+        return _init_from_onnx(model, recipe, dataset, explicit_train)
+    ckpt = load_checkpoint(recipe.weights)
+    new_head = bool(ckpt.get("spec")) and _check_classes(
+        [c["name"] for c in ckpt["spec"]["classes"]],
+        dataset,
+        recipe,
+        explicit_train,
+        recipe.weights,
+    )
+    if ckpt.get("format") == FORMAT and ckpt.get("model_name") == recipe.model:
+        _check_anchors((ckpt.get("recipe") or {}).get("anchor_scales"), recipe, recipe.weights)
+    copied, kept = _fit_state(model, model_state(ckpt), new_head)
+    return f"{recipe.weights} ({len(copied)} tensors copied, {len(kept)} re-initialised)"
+
+
+def _fit_state(
+    model: torch.nn.Module, state: dict[str, torch.Tensor], new_class_head: bool = False
+) -> tuple[list[str], list[str]]:
+    """``adapt_state_dict``, with an SSDlite backbone renamed first when ``model`` is an
+    R-CNN with an FPN body (:mod:`detservo.training.backbone_transfer`), and without the
+    class head when ``new_class_head`` (:func:`without_class_head`)."""
+    if new_class_head:
+        state = without_class_head(state)
+    if has_fpn_body(model):
+        state = ssdlite_backbone_as_fpn_body(state, model) or state
+    return adapt_state_dict(model, state)
+
+
+def _check_classes(
+    theirs: list[str],
+    dataset: Dataset,
+    recipe: TrainRecipe,
+    explicit_train: bool,
+    where,
+    source: str = "checkpoint",
+) -> bool:
+    """Whether the weights' classes ``theirs`` differ from the dataset's, so that a new
+    class head is trained (:func:`without_class_head`); raises unless the recipe
+    (``other_classes: new_head``) or an explicit ``--train`` asks for one."""
+    if theirs == dataset.class_names:
+        return False
+    if recipe.other_classes != "new_head" and not explicit_train:
+        raise DetservoError(
+            f"{source} classes {theirs} differ from the dataset's {dataset.class_names}; "
+            "pass --train head|head+neck|all (or set other_classes: new_head in the recipe) "
+            "to train a new class head",
+            where=where,
+        )
+    return True
+
+
+CLASS_HEAD_KEYS = ("classification_head", "roi_heads.box_predictor.cls_score")
+"""Parameter-name parts of the class head (SSD, RetinaNet, FCOS: every layer of the
+classification head; Faster R-CNN: the class scoring layer)."""
+
+
+def without_class_head(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """``state`` less its class head: weights trained on other classes give the features
+    and the box regression, never the scores of classes that happen to share an index."""
+    return {k: v for k, v in state.items() if not any(part in k for part in CLASS_HEAD_KEYS)}
+
+
+def _check_anchors(theirs: list[float] | None, recipe: TrainRecipe, where) -> None:
+    ours = list(recipe.anchor_scales) if recipe.anchor_scales is not None else None
+    if theirs != ours:
+        raise DetservoError(
+            f"checkpoint was trained with anchor_scales {theirs}, the recipe has "
+            f"{ours}: its box head would decode against other anchors",
+            where=where,
+        )
+
+
+def _init_from_onnx(
+    model: torch.nn.Module, recipe: TrainRecipe, dataset: Dataset, explicit_train: bool
+) -> str:
+    """Weights from an exported model and its card (:mod:`detservo.training.onnx_weights`),
+    BatchNorm re-estimated on training images."""
+    from detservo.export.card import card_path, read_card
+    from detservo.training.onnx_weights import check_trainable, unfold_onnx
+
+    where = recipe.weights
+    if not Path(where).is_file():
+        raise DetservoError("ONNX model not found", where=where)
+    card = read_card(card_path(where))
+    check_trainable(card, where)  # before any model is built
+    source_name = str(card.get("model_name"))
+    backbone_only = source_name != recipe.model
+    if backbone_only and not (source_name.startswith("ssdlite") and has_fpn_body(model)):
+        raise DetservoError(_model_mismatch(source_name, recipe.model), where=where)
+    new_head = _check_classes(
+        [c["name"] for c in card["classes"]], dataset, recipe, explicit_train, where, "model"
+    )
+    made_with = (card.get("provenance") or {}).get("recipe")
+    if made_with is not None and not backbone_only:
+        _check_anchors(made_with.get("anchor_scales"), recipe, where)
+    # the source's own anchors: the unfolded graph is checked against the file's boxes
+    anchor_scales = (
+        (made_with or {}).get("anchor_scales") if backbone_only else recipe.anchor_scales
+    )
+    width, height = int(card["input"]["width"]), int(card["input"]["height"])
+    source = build_model(  # a torchvision-full graph's input is the resize of its shorter side
+        source_name,
+        len(card["classes"]),
+        height,
+        tuple(anchor_scales) if anchor_scales else None,
+        input_width=width if width != height and card["graph"] == "ssd-raw" else None,
+    )
+    split = dataset["train"]
+    picks = np.unique(np.linspace(0, len(split) - 1, min(CALIBRATION_IMAGES, len(split))).round())
+    report = unfold_onnx(source, where, [split.read_image(int(i)) for i in picks])
+    copied, kept = _fit_state(model, source.state_dict(), new_head)
+    what = f"{source_name} backbone" if backbone_only else "tensors"
+    return f"{where} ({report.describe()}; {len(copied)} {what} copied, {len(kept)} re-initialised)"
+
+
+def _model_mismatch(source_name: str, target: str) -> str:
+    """Why the export of ``source_name`` cannot start a ``target`` model: an export trains
+    as its own model; an SSDlite's backbone also goes into a model with an FPN body."""
+    what = f"the export is a {source_name}, the recipe trains a {target}"
+    if source_name.startswith("ssdlite"):
+        return (
+            f"{what}: an SSDlite export trains as itself or gives its backbone to a model "
+            "with an FPN body (an R-CNN or FCOS), which this one has not"
+        )
+    return (
+        f"{what}: a {source_name} export trains only as a {source_name} (a recipe with "
+        f"model: {source_name})"
+    )
