@@ -103,7 +103,9 @@ def test_an_rcnn_trains_from_an_ssdlite_export(exported, toy_ds, tiny, tmp_path)
     assert result.history
     start = json.loads((run / "train_log.jsonl").read_text().splitlines()[0])
     assert f"{SSD} backbone copied" in start["weights"]
-    with pytest.raises(DetservoError, match="backbone only to an R-CNN") as info:
+    with pytest.raises(
+        DetservoError, match="gives its backbone to a model with an FPN body"
+    ) as info:
         train(tiny, recipe(model="ssd300_vgg16", input_size=300, weights=str(path)), tmp_path / "v")
     assert str(path) in str(info.value) and "\n" not in str(info.value)
 

@@ -317,6 +317,15 @@ def check_trainable(card: dict, where: str | Path) -> None:
         )
 
 
+def at_size(frame: np.ndarray, width: int, height: int) -> np.ndarray:
+    """``frame`` (H x W x 3 uint8) resized to ``width`` x ``height`` (bilinear), or itself."""
+    if frame.shape[:2] == (height, width):
+        return frame
+    import cv2
+
+    return cv2.resize(frame, (width, height), interpolation=cv2.INTER_LINEAR)
+
+
 def unfold_onnx(
     model: torch.nn.Module, onnx_path: str | Path, frames: Sequence[np.ndarray]
 ) -> Unfolded:
@@ -325,7 +334,11 @@ def unfold_onnx(
     ``frames`` (module docstring). Raises DetservoError naming the file on any mismatch.
 
     A ``torchvision-full`` graph is held to the rebuilt model's detections at the export's
-    parity floor, which :func:`~detservo.export.onnx_export.parity_with` sets on ``model``."""
+    parity floor, which :func:`~detservo.export.onnx_export.parity_with` sets on ``model``.
+
+    The frames are first resized to the graph's input (width x height, bilinear: what the
+    runtime does with any frame), so that the rebuilt model and the fixed-size graph see
+    the same image whatever the dataset's frame size and orientation."""
     from detservo.export.runtime import OnnxModel
 
     onnx_path = Path(onnx_path)
@@ -334,6 +347,7 @@ def unfold_onnx(
     if not frames:
         raise DetservoError("no calibration images to unfold BatchNorm on", where=onnx_path)
     convolutions, folded = load_folded_weights(model, onnx_path, WRAPPER[runtime.graph])
+    frames = [at_size(f, runtime.width, runtime.height) for f in frames]
     shape = (3, runtime.height, runtime.width)
     x = torch.from_numpy(np.stack([runtime.preprocess(f, "RGB").reshape(shape) for f in frames]))
     was_training = model.training
