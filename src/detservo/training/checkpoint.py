@@ -5,7 +5,9 @@ A checkpoint is a dict of tensors, numbers, strings, lists and dicts:
 - ``model``: the state dict; ``model_name``, ``num_classes`` (dataset classes, no background), ``input_size``;
 - ``optimizer`` state, ``step`` (optimiser steps done; the learning-rate schedule is a
   pure function of it), ``epoch`` (epochs completed), ``best_map``, ``history``;
-- ``rng``: torch, Python and the data order generator's states;
+- ``rng``: the global random states (torch, Python, NumPy; the data order and each
+  image's augmentation follow from the seed and the epoch, :mod:`detservo.training.resume`),
+  and for fp16 runs ``scaler``, the loss scaler's state;
 - ``recipe`` (the resolved config), ``spec`` (the dataset spec: classes and sizes),
   ``annotations_hash`` (of the training annotations, to refuse resuming on other data).
 

@@ -268,6 +268,8 @@ class Trainer:
         self.history = checkpoint["history"]
         self.best_epoch = resume.best_epoch_of(checkpoint)
         resume.set_rng_state(checkpoint["rng"])
+        if self.scaler is not None and "scaler" in checkpoint:
+            self.scaler.load_state_dict(checkpoint["scaler"])
 
     def _make_loader(self):
         recipe, ctx = self.recipe, self.ctx
@@ -552,6 +554,8 @@ class Trainer:
         }
         if self.ema is not None:
             state["train_model"] = self.model.state_dict()
+        if self.scaler is not None:  # fp16 loss scaling, part of the optimiser state
+            state["scaler"] = self.scaler.state_dict()
         save_checkpoint(self.last_path, state)
         self.epochs_saved = self.epoch
         if improved:
