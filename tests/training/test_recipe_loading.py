@@ -22,10 +22,10 @@ def test_train_without_a_recipe_runs_from_outside_the_checkout(tiny, tmp_path, m
     monkeypatch.chdir(work)
     args = ["train", "--data", tiny, "--model", "ssdlite320_mobilenet_v3_large"]
     args += ["--weights", "none", "--epochs", 1, "--out", "R", "--max-steps", 1]
-    r = cli(*args, "--workers", 0)
+    r = cli(*args)
     assert r.code == 0, r.err
     saved = load_checkpoint(work / "R" / "weights" / "last.pt")["recipe"]
-    shipped = to_dict(load_recipe(REPO / "training" / "fast.yaml").replace(epochs=1, workers=0))
+    shipped = to_dict(load_recipe(REPO / "training" / "fast.yaml").replace(epochs=1))
     assert {**saved, "augment": None} == {**shipped, "augment": None}
     assert (
         Path(saved["augment"]).read_bytes() == (REPO / "training/augment-synth.yaml").read_bytes()
