@@ -145,6 +145,25 @@ def test_ctrl_c_after_a_checkpoint_says_where_the_run_stands(tiny, one_epoch_run
     assert load_checkpoint(last)["epoch"] == 1
 
 
+def test_ctrl_c_while_setting_up_leaves_the_run_as_it_was(tiny, one_epoch_run, cli, monkeypatch):
+    run = one_epoch_run
+    before = (run / "weights" / "last.pt").read_bytes()
+
+    def stop(*args):
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as patch:
+        patch.setattr(loop.resume, "set_rng_state", stop)
+        r = cli("train", "--data", tiny, "--out", run, "--resume", "--epochs", 2)
+    last = run / "weights" / "last.pt"
+    assert r.code == 130
+    assert r.err.strip().splitlines()[-1] == (
+        f"interrupted while setting the run up; {last} holds epoch 1 of 1; resume with: "
+        f"detservo train --data {tiny} --out {run} --epochs 2 --resume"
+    )
+    assert last.read_bytes() == before
+
+
 def test_val_every_zero_is_refused_before_the_run_starts(tiny, tmp_path, cli):
     recipe, run = recipe_file(tmp_path, val_every=0), tmp_path / "run"
     r = run_cli(cli, tiny, recipe, run)

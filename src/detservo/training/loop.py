@@ -37,7 +37,7 @@ from detservo.errors import DetservoError
 from detservo.evaluation.metrics import darknet_block, evaluate, group_by_class
 from detservo.training import distributed, resume
 from detservo.training.batchnorm import recalibrate_batchnorm
-from detservo.training.checkpoint import annotations_hash, save_checkpoint
+from detservo.training.checkpoint import annotations_hash, load_checkpoint, save_checkpoint
 from detservo.training.data import (
     BATCHNORM_PASS,
     TRAINING_PASS,
@@ -156,12 +156,27 @@ def train(
         raise DetservoError("a recipe is needed to start a run")
     ctx = distributed.setup()
     try:
-        trainer = Trainer(
-            ctx, Path(data), recipe, Path(out), resume, force, explicit_train, overrides or {}
-        )
+        try:
+            trainer = Trainer(
+                ctx, Path(data), recipe, Path(out), resume, force, explicit_train, overrides or {}
+            )
+        except KeyboardInterrupt:
+            raise _interrupted_in_setup(Path(out)) from None
         return trainer.run(max_steps_per_epoch)
     finally:
         distributed.teardown(ctx)
+
+
+def _interrupted_in_setup(out: Path) -> TrainingInterrupted:
+    """Ctrl-C before the first epoch began: the run folder is as it was (a resumed run's
+    last.pt untouched)."""
+    last = out / "weights" / "last.pt"
+    epochs_saved = epochs = 0
+    if last.is_file():
+        checkpoint = load_checkpoint(last)
+        epochs_saved = int(checkpoint.get("epoch", 0))
+        epochs = int((checkpoint.get("recipe") or {}).get("epochs", epochs_saved))
+    return TrainingInterrupted(out, "while setting the run up", epochs_saved, epochs)
 
 
 class Trainer:
