@@ -8,7 +8,8 @@ import torch
 from detservo.datasets.canonical import load
 from detservo.errors import ConfigError, DetservoError
 from detservo.training.backbone_transfer import SSDLITE_BN_EPS, ssdlite_backbone_as_fpn_body
-from detservo.training.loop import init_weights, train
+from detservo.training.init_weights import init_weights
+from detservo.training.loop import train
 from detservo.training.onnx_weights import unfold_onnx
 from detservo.training.registry import adapt_state_dict, build_model, set_roi_samples
 from tests.training.test_onnx_weights import _frames, _inputs
@@ -102,7 +103,9 @@ def test_an_rcnn_trains_from_an_ssdlite_export(exported, toy_ds, tiny, tmp_path)
     assert result.history
     start = json.loads((run / "train_log.jsonl").read_text().splitlines()[0])
     assert f"{SSD} backbone copied" in start["weights"]
-    with pytest.raises(DetservoError, match="backbone only to an R-CNN") as info:
+    with pytest.raises(
+        DetservoError, match="gives its backbone to a model with an FPN body"
+    ) as info:
         train(tiny, recipe(model="ssd300_vgg16", input_size=300, weights=str(path)), tmp_path / "v")
     assert str(path) in str(info.value) and "\n" not in str(info.value)
 
@@ -116,7 +119,7 @@ def test_roi_samples_sets_the_box_heads_sample_per_image():
     assert int(positives[1].sum()) == 4  # torchvision's positive fraction 0.25 caps them
     with pytest.raises(DetservoError, match="R-CNN models only"):
         set_roi_samples(build_model(SSD, 3, 320), 16)
-    with pytest.raises(ConfigError, match="roi_samples must be >= 1"):
+    with pytest.raises(ConfigError, match=r"roi_samples must be in \[1, 100000\]"):
         recipe(model=RCNN, roi_samples=0)
 
 
