@@ -295,3 +295,26 @@ def _translated(out: Path, tmp: Path) -> Iterator[None]:
         if failure is None:
             raise
         raise failure from None
+
+
+def append_whole(path: str | os.PathLike, text: str) -> None:
+    """Append ``text`` to the file at ``path`` (created if missing), whole or not at all.
+
+    A log grows by whole records: a write that fails part-way (a full disk) is cut back
+    to the file's previous length before the error is raised, so no half line is left
+    for a later reader.
+    """
+    path = Path(path)
+    data = text.encode("utf-8")
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o666)
+    try:
+        before = os.fstat(fd).st_size
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view) :]
+        except BaseException:
+            os.ftruncate(fd, before)
+            raise
+    finally:
+        os.close(fd)

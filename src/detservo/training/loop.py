@@ -16,6 +16,7 @@ Where a run starts and how it continues (the run folder, ``--resume``) is
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import random
@@ -31,6 +32,7 @@ import torch
 import torch.utils.data
 import yaml
 
+from detservo.atomic import append_whole, atomic_file
 from detservo.config import to_dict
 from detservo.datasets.canonical import load
 from detservo.errors import DetservoError
@@ -596,9 +598,8 @@ class Trainer:
             "weights_note": self.weights_note,
             **to_dict(self.recipe),
         }
-        (self.out / "config.yaml").write_text(
-            yaml.safe_dump(config, sort_keys=False), encoding="utf-8"
-        )
+        with atomic_file(self.out / "config.yaml") as tmp:
+            tmp.write_text(yaml.safe_dump(config, sort_keys=False), encoding="utf-8")
 
 
 def _make_optimizer(model: torch.nn.Module, recipe: TrainRecipe) -> torch.optim.Optimizer:
@@ -619,8 +620,8 @@ class _Log:
 
     def event(self, record: dict) -> None:
         if self.enabled:
-            with open(self.out / "train_log.jsonl", "a", encoding="utf-8") as f:
-                f.write(json.dumps({"time": time.time(), **record}, default=str) + "\n")
+            line = json.dumps({"time": time.time(), **record}, default=str) + "\n"
+            append_whole(self.out / "train_log.jsonl", line)
 
     def epoch(self, row: dict) -> None:
         if not self.enabled:
@@ -632,8 +633,9 @@ class _Log:
         if not new:  # a run resumed from an older version keeps its file's columns
             with open(path, newline="", encoding="utf-8") as f:
                 columns = tuple(next(csv.reader(f), METRIC_COLUMNS))
-        with open(path, "a", newline="", encoding="utf-8") as f:
-            writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
-            if new:
-                writer.writeheader()
-            writer.writerow({k: row.get(k, "") for k in columns})
+        text = io.StringIO(newline="")
+        writer = csv.DictWriter(text, fieldnames=columns, extrasaction="ignore")
+        if new:
+            writer.writeheader()
+        writer.writerow({k: row.get(k, "") for k in columns})
+        append_whole(path, text.getvalue())
