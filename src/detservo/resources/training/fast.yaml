@@ -5,7 +5,7 @@
 # Where a model hub is reachable, --weights coco starts from COCO weights (the paper's
 # recipe); none trains from random weights. Reasons for each setting: docs/TRAINING.md.
 model: ssdlite320_mobilenet_v3_large
-weights: none           # coco | none | a checkpoint (.pt) | an exported SSD model (.onnx)
+weights: none           # coco | none | a checkpoint (.pt) | an fp32 SSDlite or FCOS export (.onnx)
 train: all               # head | head+neck | all
 input_size: 320          # the fixed square input of SSDlite 320
 anchor_scales: [0.03, 0.5]  # default boxes 10-230 px at 320; torchvision's 0.2-0.95 starts at 64 px, the RCLL boxes are 10-20 px
