@@ -7,8 +7,10 @@ seed ``seed * 100003 + k`` (the same seed for both methods, so they meet the sam
 workpiece placement, navigation scatter and slip). ``mode: chain``: the tasks run one
 after the other from the end pose of the previous one; the total time is reported.
 
-Attempts run in parallel processes (:class:`concurrent.futures.ProcessPoolExecutor`);
-results do not depend on the number of workers.
+Attempts run in parallel processes (:class:`concurrent.futures.ProcessPoolExecutor`,
+started with ``spawn``: a process forked from one that holds thread pools, such as an
+onnxruntime session's, can deadlock in the child); results do not depend on the number
+of workers.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import multiprocessing as mp
 import os
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
@@ -243,7 +246,7 @@ def run_bench(
             if progress:
                 progress(k + 1, len(jobs))
     else:
-        with ProcessPoolExecutor(max_workers=workers) as ex:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
             for k, r in enumerate(ex.map(run_attempt, jobs, chunksize=2)):
                 rows.append(r)
                 if progress:
