@@ -178,7 +178,7 @@ class OnnxModel:
         else:
             self.card = read_card(card or card_path(self.path))
         try:
-            self.session = ort.InferenceSession(
+            session = ort.InferenceSession(
                 str(self.path), session_options(threads), providers=["CPUExecutionProvider"]
             )
         except Exception as exc:  # onnxruntime raises its own exception types
@@ -188,9 +188,14 @@ class OnnxModel:
             raise DetservoError(
                 f"onnxruntime cannot load the model: {first}", where=self.path
             ) from None
-        meta = self.session.get_modelmeta().custom_metadata_map
-        inputs, outputs = self.session.get_inputs(), self.session.get_outputs()
-        check_contract(self.card, self.path, meta, inputs, outputs, where=self.path)
+        meta = session.get_modelmeta().custom_metadata_map
+        inputs, outputs = session.get_inputs(), session.get_outputs()
+        try:
+            check_contract(self.card, self.path, meta, inputs, outputs, where=self.path)
+        except DetservoError:
+            del session  # a refused model's session (and its threads) goes now, not at a gc
+            raise
+        self.session = session
         self.input = inputs[0]
         inp = self.card["input"]
         self.width, self.height = int(inp["width"]), int(inp["height"])
