@@ -14,6 +14,7 @@ import pytest
 from detservo.datasets import load
 from detservo.datasets.imageio import decode_rgb, read_rgb
 from detservo.datasets.validate import validate
+from detservo.errors import DetservoError
 
 SHIPPED_SSD = Path(__file__).resolve().parents[2] / "export" / "ssdlite-rcll.onnx"
 
@@ -318,3 +319,30 @@ def test_portrait_frames_without_orientation_import_as_stored(tmp_path, cli):
     x0, y0, x1, y1 = np.round(sample.boxes[0]).astype(int)
     assert (x0, y0, x1, y1) == (50, 600, 150, 700)
     assert sample.image[y0 + 2 : y1 - 2, x0 + 2 : x1 - 2, 0].min() > 190
+
+
+def test_an_image_whose_record_holds_another_size_is_refused_when_read(canonical, cli):
+    """A record of an image's stored size, where its orientation turns it (a dataset
+    imported before orientation was applied), would put every box on the wrong pixels:
+    reading the sample refuses it in one line, as `data validate` reports it."""
+    path = canonical / "annotations" / "train.json"
+    coco = json.loads(path.read_text())
+    record = coco["images"][0]
+    record["width"], record["height"] = record["height"], record["width"]
+    path.write_text(json.dumps(coco))
+    split = load(canonical)["train"]
+    with pytest.raises(DetservoError, match="as displayed, its record says"):
+        split.sample(0)
+    r = cli(
+        "data",
+        "preview",
+        canonical,
+        "--split",
+        "train",
+        "--n",
+        12,
+        "--out",
+        canonical.parent / "p.png",
+    )
+    assert r.code == 1 and len(r.err.strip().splitlines()) == 1
+    assert "its record says" in r.err

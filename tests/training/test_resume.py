@@ -22,10 +22,14 @@ REPO = Path(__file__).resolve().parents[2]
 FAST = REPO / "training" / "fast.yaml"
 
 KILLABLE = """
-import sys, time
+import signal, sys, time
 from pathlib import Path
 from detservo import cli
 from detservo.training import loop
+
+# Ctrl-C as a terminal delivers it, also where the test runner was started with SIGINT
+# ignored (a background job of a non-interactive shell), which the child would inherit
+signal.signal(signal.SIGINT, signal.default_int_handler)
 
 marker, kill_at_step = Path(sys.argv[1]), int(sys.argv[2])
 original = loop.Trainer._step

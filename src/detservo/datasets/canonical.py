@@ -98,11 +98,21 @@ class Split:
         return read_rgb(self.image_path(index))
 
     def sample(self, index: int) -> Sample:
+        """Image ``index`` as displayed (RGB) with its boxes (xyxy px) and labels; an image
+        whose size is not its record's (a file replaced, or a record of an image's stored
+        size where its EXIF orientation turns it) is refused: its boxes would not fit."""
         boxes, labels = self.targets(index)
         record = self.images[index]
-        return Sample(
-            self.read_image(index), boxes, labels, record, self.annotations_of(record["id"])
-        )
+        image = self.read_image(index)
+        height, width = image.shape[:2]
+        if (width, height) != (record.get("width"), record.get("height")):
+            raise DetservoError(
+                f"image {record.get('id')} is {width} x {height} as displayed, its record says "
+                f"{record.get('width')} x {record.get('height')}: run detservo data validate, "
+                "and import the source again",
+                where=self.image_path(index),
+            )
+        return Sample(image, boxes, labels, record, self.annotations_of(record["id"]))
 
     def to_coco(self) -> dict[str, Any]:
         return {
