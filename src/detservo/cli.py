@@ -104,13 +104,20 @@ def _check_oracle(miss: float, noise: float, false_positives: float, slip: float
     _check_range("--slip", slip, 0)
 
 
-def _check_out(path: Path | None, kind: str = "folder", inputs=()) -> None:
+def _check_out(path: Path | None, kind: str = "folder", inputs=(), replaces: bool = True) -> None:
     """Refuse, before a command starts its work, an output that cannot be written or that
     is, contains or lies inside one of ``inputs`` (:func:`detservo.outputs.check_output`;
-    ``kind``: "folder", "file" or "new", as there)."""
+    ``kind``: "folder", "file" or "new", and ``replaces``, as there)."""
     from detservo.outputs import check_output
 
-    check_output(path, inputs, kind)
+    check_output(path, inputs, kind, replaces)
+
+
+def _dataset_inputs(root: Path | None) -> list[Path]:
+    """A canonical dataset and the folders its images really live in, as inputs."""
+    from detservo.outputs import dataset_inputs
+
+    return dataset_inputs(root)
 
 
 def _file_named(value: str | None) -> str | None:
@@ -249,8 +256,8 @@ def data_split(
 
     Example: `detservo data split datasets/mine --val 0.1 --test 0.1 --seed 0`
     """
-    if dataset.is_dir():
-        _check_out(dataset / "annotations", "new")
+    if dataset.is_dir():  # the annotations are replaced; the images must not be in them
+        _check_out(dataset / "annotations", "new", _dataset_inputs(dataset)[1:])
     from detservo.datasets.split import split_dataset
 
     ds = split_dataset(dataset, val=val, test=test, seed=seed, by_folder=by_folder)
@@ -591,7 +598,8 @@ def train_cmd(
         workers=workers,
     )
     out = out or Path("runs") / (recipe or DEFAULT_RECIPE).stem
-    _check_out(out, inputs=[data] if resume else [data, recipe, _file_named(weights)])
+    data_inputs = _dataset_inputs(data)
+    _check_out(out, inputs=data_inputs if resume else [*data_inputs, recipe, _file_named(weights)])
     cfg = load_recipe(recipe) if recipe is not None or not resume else None
     if cfg is not None and model is not None:
         try:
@@ -682,7 +690,7 @@ def eval_cmd(
     Example: `detservo eval --predictions dets.json --data datasets/mine --conventions all`
     """
     _check_range("--threads", threads, 1)
-    _check_out(out, inputs=[*(model or []), predictions, data])
+    _check_out(out, inputs=[*(model or []), predictions, *_dataset_inputs(data)], replaces=False)
     if write_card:
         from detservo.export.card import card_path
 
@@ -994,7 +1002,11 @@ def sim_cmd(
     """
     _check_oracle(miss, noise, false_positives, slip)
     _check_range("--score", score, 0, 1)
-    _check_out(out, inputs=[_file_named(model), _file_named(robot), _file_named(protocol)])
+    _check_out(
+        out,
+        inputs=[_file_named(model), _file_named(robot), _file_named(protocol)],
+        replaces=False,
+    )
     import json
 
     from detservo.sim.attempt import run_sim
@@ -1067,7 +1079,11 @@ def bench_cmd(
     _check_range("--workers", workers, 1)
     _check_oracle(miss, noise, false_positives, slip)
     _check_range("--score", score, 0, 1)
-    _check_out(out, inputs=[_file_named(model), _file_named(robot), _file_named(protocol)])
+    _check_out(
+        out,
+        inputs=[_file_named(model), _file_named(robot), _file_named(protocol)],
+        replaces=False,
+    )
     import json
 
     from detservo.progress import make_progress
@@ -1141,7 +1157,7 @@ def calibrate_cmd(
     _check_range("--attempts", attempts, 1)
     _check_range("--max-depth", max_depth, 0)
     _check_range("--min-pairs", min_pairs, 1)
-    _check_out(out, inputs=[model, _file_named(robot), _file_named(protocol)])
+    _check_out(out, inputs=[model, _file_named(robot), _file_named(protocol)], replaces=False)
     from detservo.export.card import card_path
     from detservo.progress import make_progress
     from detservo.sim.calibrate import calibrate, check_request

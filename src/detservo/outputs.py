@@ -6,7 +6,14 @@ inputs, *contains* one (replacing the output would delete it) or lies *inside* a
 folder (the output would be written into what is being read). An output beside an input
 (a sibling folder, a file in the folder of an input file) is fine. Paths are compared
 twice, as written (made absolute, ``..`` removed) and resolved (symbolic links followed),
-so neither a link to the input nor a link inside it slips through.
+so neither a link to the input nor a link inside it slips through. A writer that only
+adds report files to an existing folder and deletes nothing (``replaces=False``) may be
+given a folder that contains an input; "is" and "lies inside" are refused for every
+writer. The inputs are every file a command reads: the files a format reader opens
+(:attr:`detservo.datasets.source.Source.files`), the files an input refers to (a
+recipe's CutMix folder, a config's layouts), and where the images of a dataset or a
+folder really live (:func:`real_folders`, so that a link inside an input that points
+outward counts as well).
 
 **Writable.** :func:`check_writable` refuses an output that cannot be created: a folder
 that is a file, a file that is a folder, a broken link, a parent that takes no new
@@ -43,14 +50,16 @@ def _within(inner: Path, outer: Path) -> bool:
     return inner == outer or outer in inner.parents
 
 
-def in_place_problem(out: str | os.PathLike, source: str | os.PathLike) -> str | None:
+def in_place_problem(
+    out: str | os.PathLike, source: str | os.PathLike, replaces: bool = True
+) -> str | None:
     """How ``out`` overlaps the input ``source`` ("is", "contains", "lies inside"), or None
-    when it does not (beside it, or elsewhere)."""
+    when it does not (beside it, or elsewhere, or containing it when not ``replaces``)."""
     is_dir = os.path.isdir(source)
     for o, s in zip(_forms(out), _forms(source), strict=True):
         if o == s:
             return "is"
-        if o in s.parents:
+        if replaces and o in s.parents:
             return "contains"
         if is_dir and s in o.parents:
             return "lies inside"
@@ -58,22 +67,78 @@ def in_place_problem(out: str | os.PathLike, source: str | os.PathLike) -> str |
 
 
 def check_not_in_place(
-    out: str | os.PathLike | None, inputs: Iterable[str | os.PathLike | None]
+    out: str | os.PathLike | None,
+    inputs: Iterable[str | os.PathLike | None],
+    replaces: bool = True,
 ) -> None:
     """Refuse (one line naming both) an ``out`` that is, contains or lies inside one of
-    ``inputs``; None entries, inputs that do not exist and a None ``out`` are skipped."""
+    ``inputs``; None entries, inputs that do not exist and a None ``out`` are skipped.
+
+    ``replaces``: whether the writer replaces ``out`` whole (a dataset, a run folder, an
+    export, predict's folder), deleting what it holds; False for a writer that only adds
+    its report files to a folder (eval, sim, bench, calibrate ``--out``), for which an
+    ``out`` containing an input is fine. Each input is compared once (duplicates are
+    skipped), so a list of every image of a dataset costs one pass.
+    """
     if out is None:
         return
+    seen: set[str] = set()
     for source in inputs:
-        if source is None or not os.path.lexists(source):
+        if source is None:
+            continue
+        key = os.fspath(source)
+        if key in seen or not os.path.lexists(source):
             continue  # not a path (a shipped name, "oracle", "coco"): nothing to overwrite
-        problem = in_place_problem(out, source)
+        seen.add(key)
+        problem = in_place_problem(out, source, replaces)
         if problem is not None:
             raise DetservoError(
                 f"the output {problem} the input {source}; write it elsewhere "
                 "(beside the input is fine)",
                 where=out,
             )
+
+
+def real_folders(files: Iterable[str | os.PathLike]) -> list[Path]:
+    """The folders ``files`` really live in, each once: the resolved folder of each
+    file's (unique) parent, and the resolved parent of each file that is itself a link.
+
+    Cheap for a dataset's every image: one ``realpath`` per folder, one ``lstat`` per file.
+    """
+    folders: dict[Path, None] = {}
+    parents: set[str] = set()
+    for file in files:
+        parent = os.path.dirname(os.path.abspath(file))
+        if parent not in parents:
+            parents.add(parent)
+            folders[Path(os.path.realpath(parent))] = None
+        if os.path.islink(file):
+            folders[Path(os.path.realpath(file)).parent] = None
+    return list(folders)
+
+
+def dataset_folders(dataset) -> list[Path]:
+    """A loaded canonical dataset (:class:`detservo.datasets.canonical.Dataset`) as
+    inputs: its folder and the folders its images really live in (:func:`real_folders`)."""
+    images = (split.image_path(i) for split in dataset.splits.values() for i in range(len(split)))
+    return [Path(dataset.root), *real_folders(images)]
+
+
+def dataset_inputs(root: str | os.PathLike | None) -> list[Path]:
+    """The canonical dataset at ``root`` as inputs (:func:`dataset_folders`). A folder
+    that is not a readable dataset is only itself: the command that reads it says what
+    is wrong with it."""
+    if root is None:
+        return []
+    root = Path(root)
+    if not (root / "dataset.yaml").is_file():
+        return [root]
+    from detservo.datasets.canonical import load
+
+    try:
+        return dataset_folders(load(root))
+    except DetservoError:
+        return [root]
 
 
 def check_writable(path: str | os.PathLike | None, kind: str = "folder") -> None:
@@ -112,9 +177,11 @@ def check_output(
     out: str | os.PathLike | None,
     inputs: Iterable[str | os.PathLike | None] = (),
     kind: str = "folder",
+    replaces: bool = True,
 ) -> None:
-    """:func:`check_writable` and :func:`check_not_in_place`: the checks of every writer."""
-    check_not_in_place(out, inputs)
+    """:func:`check_writable` and :func:`check_not_in_place` (``replaces`` as there): the
+    checks of every writer."""
+    check_not_in_place(out, inputs, replaces)
     check_writable(out, kind)
 
 

@@ -26,9 +26,9 @@ from detservo.augment.pipeline import (
 from detservo.augment.recipe import Recipe, load_recipe
 from detservo.config import to_dict
 from detservo.datasets.canonical import DatasetWriter, copy_split, load
-from detservo.datasets.imageio import write_image
+from detservo.datasets.imageio import image_files, write_image
 from detservo.errors import DetservoError
-from detservo.outputs import check_not_in_place
+from detservo.outputs import check_not_in_place, dataset_folders, real_folders
 from detservo.progress import track
 
 
@@ -37,6 +37,15 @@ def _copy_name(file_name: str, copy: int) -> str:
     path = PurePosixPath(file_name)
     suffix = path.suffix if path.suffix.lower() in (".jpg", ".jpeg", ".png") else ".png"
     return str(path.with_name(f"{path.stem}_aug{copy}{suffix}"))
+
+
+def recipe_inputs(recipe: Recipe) -> list[Path]:
+    """The files a recipe refers to: its CutMix folder and where that folder's images
+    really live (:func:`detservo.outputs.real_folders`)."""
+    folder = recipe.cutmix.folder if recipe.cutmix is not None else None
+    if folder is None or not Path(folder).is_dir():
+        return []
+    return [Path(folder), *real_folders(image_files(Path(folder)))]
 
 
 def augment_dataset(
@@ -58,6 +67,7 @@ def augment_dataset(
             "no train split to augment (run 'detservo data split' first)", where=dataset.root
         )
     rec = load_recipe(recipe)
+    check_not_in_place(out, [*dataset_folders(dataset), *recipe_inputs(rec)])
     train = dataset["train"]
     mean_rgb = dataset_mean_rgb(train) if rec.needs_dataset_mean else None
     pipeline = build_pipeline(

@@ -13,7 +13,7 @@ from detservo.atomic import atomic_dir
 from detservo.datasets.canonical import load
 from detservo.datasets.formats import coco, darknet, yolo
 from detservo.errors import DetservoError
-from detservo.outputs import check_not_in_place
+from detservo.outputs import check_not_in_place, dataset_folders
 
 WRITERS = {"darknet": darknet.write, "yolo": yolo.write, "coco": coco.write}
 
@@ -24,6 +24,7 @@ def export_dataset(root: str | Path, fmt: str, out: str | Path, overwrite: bool 
         raise DetservoError(f"unknown format '{fmt}' (formats: {', '.join(WRITERS)})")
     check_not_in_place(out, [root])
     dataset = load(root)
+    check_not_in_place(out, dataset_folders(dataset))
     with atomic_dir(out, overwrite) as tmp:
         WRITERS[fmt](dataset, tmp)
     return Path(out)

@@ -160,7 +160,7 @@ def import_dataset(
         raise DetservoError("output exists (pass --overwrite to replace it)", where=out)
     source = read_source(sources, fmt, image_root)
     check_not_in_place(
-        out, [*sources, image_root, *dict.fromkeys(item.image for item in source.items)]
+        out, [*sources, image_root, *source.inputs, *(item.image for item in source.items)]
     )
     report, good, targets = check_source(source, max_pixels, workers)
     if report.errors and not skip_bad:

@@ -20,7 +20,7 @@ from pathlib import Path
 from detservo.datasets.canonical import Dataset, DatasetWriter, copy_split, load
 from detservo.datasets.spec import DatasetSpec
 from detservo.errors import DetservoError
-from detservo.outputs import check_not_in_place
+from detservo.outputs import check_not_in_place, dataset_folders
 
 
 def _class_line(ds: Dataset) -> str:
@@ -67,6 +67,7 @@ def merge_datasets(
             raise DetservoError("dataset given twice", where=roots[k])
     check_not_in_place(out, roots)
     datasets = [load(r) for r in roots]
+    check_not_in_place(out, [folder for ds in datasets for folder in dataset_folders(ds)])
     check_compatible(datasets)
     folders = source_folders(roots)
     spec = DatasetSpec(

@@ -42,11 +42,16 @@ class SourceItem:
 
 @dataclass
 class Source:
+    """What a reader found. ``inputs``: every file it read besides the images (the data
+    file, names file, image lists, label files) and every folder it listed, so that an
+    output over any of them is refused (:func:`detservo.outputs.check_not_in_place`)."""
+
     format: str
     path: Path
     names: list[str]
     items: list[SourceItem]
     report: Report = field(default_factory=Report)
+    inputs: list[Path] = field(default_factory=list)
 
 
 def read_text(path: Path, what: str) -> str:

@@ -209,7 +209,11 @@ def synthesize(
             f"the spec has {', '.join(spec.names)}",
             where=_resolve(base, cfg.spec),
         )
-    layouts = [load_layout(_resolve_layout(base, name)) for name in cfg.layouts]
+    layout_sources = [_resolve_layout(base, name) for name in cfg.layouts]
+    check_not_in_place(
+        out, [_resolve(base, cfg.spec), *(s for s in layout_sources if isinstance(s, Path))]
+    )
+    layouts = [load_layout(source) for source in layout_sources]
     spec = DatasetSpec(
         name or Path(out).name,
         spec.classes,

@@ -17,7 +17,8 @@ record is ``{"source", "frame": 0, "error"}``, without image or detections.
 
 A source that does not exist, has an unknown suffix, is a folder without images or a
 video OpenCV cannot open is refused before the model is loaded, and nothing is written;
-so is an ``out`` that is, contains or lies inside a source or the model
+so is an ``out`` that is, contains or lies inside a source or the model, or that holds
+an image a folder source reaches through a link
 (``predict shots/ --out shots/drawn``: write it beside, ``--out shots-drawn``).
 
 ``out`` is written as one folder (:func:`detservo.atomic.atomic_dir`): the drawn frames
@@ -152,6 +153,7 @@ def predict_sources(
     out = Path(out)
     check_not_in_place(out, [model_path, *sources])
     plan = plan_sources(sources)
+    check_not_in_place(out, [item.path for items in plan for item in items])
     with atomic_dir(out, overwrite) as tmp:
         return _predict_into(tmp, model_path, sources, plan, score_threshold, threads)
 

@@ -86,7 +86,7 @@ def read(files: list[Path], image_root: Path | None = None) -> Source:
     ids = sorted(categories)
     index = {cid: i for i, cid in enumerate(ids)}
     check_names([categories[c] for c in ids], f"{files[0]}: categories", "category name")
-    source = Source("coco", files[0], [categories[c] for c in ids], [])
+    source = Source("coco", files[0], [categories[c] for c in ids], [], inputs=list(files))
     for (path, data), split in zip(loaded, splits, strict=True):
         root = (image_root or path.parent).resolve()
         items: dict[int, SourceItem] = {}

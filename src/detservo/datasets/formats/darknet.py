@@ -132,13 +132,14 @@ def read(src: Path) -> Source:
             raise DetservoError(
                 f"classes = {declared} but {names_path.name} lists {len(names)} names", where=obj
             )
-    source = Source("darknet", obj, names, [])
+    source = Source("darknet", obj, names, [], inputs=[obj, names_path])
     listed = [k for k in SPLIT_KEYS if k in entries]
     if not listed:
         raise DetservoError("no 'train' or 'valid' entry", where=obj)
     for key in listed:
         list_path = _resolve(entries[key], bases)
         text = read_text(list_path, f"image list '{entries[key]}'")
+        source.inputs.append(list_path)
         for lineno, line in enumerate(text.splitlines(), start=1):
             line = line.strip()
             if not line or line.startswith("#"):
@@ -172,7 +173,7 @@ def read_folder(root: Path) -> Source:
             f"no images ({', '.join(DARKNET_IMAGE_SUFFIXES)}) in this folder or below it",
             where=root,
         )
-    source = Source("darknet", root, names, [])
+    source = Source("darknet", root, names, [], inputs=[root, names_path])
     for image in images:
         rel = image.relative_to(root).as_posix()
         if not image.resolve().is_relative_to(base):
@@ -187,6 +188,7 @@ def _read_labels(source: Source, item: SourceItem) -> None:
     label_path = label_path_for(item.image)
     if label_path.is_file():
         parse_label_file(label_path, len(source.names), item)
+        source.inputs.append(label_path)
     elif item.image.exists():
         source.report.warning(
             "missing-label-file",

@@ -118,18 +118,19 @@ def read(src: Path) -> Source:
     root = Path(path or ".")
     if not root.is_absolute():
         root = (yml.parent / root).resolve()
-    source = Source("yolo", yml, names, [])
+    source = Source("yolo", yml, names, [], inputs=[yml])
     if not any(data.get(s) for s in SPLITS):
         raise DetservoError("no 'train', 'val' or 'test' entry", where=yml)
     for split in SPLITS:
         if not data.get(split):
             continue
         for entry in _paths(data[split], split, yml):
-            for image, name, where in _images(root, entry, split, yml):
+            for image, name, where in _images(root, entry, split, yml, source.inputs):
                 item = SourceItem(split, image, name, where)
                 label = label_path_for(image)
                 if label.is_file():
                     parse_label_file(label, len(names), item)
+                    source.inputs.append(label)
                 elif image.exists():
                     source.report.warning(
                         "missing-label-file", label, "no label file: imported as a background image"
@@ -138,9 +139,14 @@ def read(src: Path) -> Source:
     return source
 
 
-def _images(root: Path, entry: str, split: str, yml: Path) -> list[tuple[Path, str, str]]:
-    """(image file, canonical name, where it is listed) of one split entry."""
+def _images(
+    root: Path, entry: str, split: str, yml: Path, read: list[Path]
+) -> list[tuple[Path, str, str]]:
+    """(image file, canonical name, where it is listed) of one split entry; the folder
+    listed or the list file read is added to ``read``."""
     path = Path(entry) if Path(entry).is_absolute() else root / entry
+    if path.is_dir() or (path.suffix == ".txt" and path.is_file()):
+        read.append(path)
     if path.is_dir():
         files = image_files(path)
         return [(p, f"{split}/{p.relative_to(path).as_posix()}", str(p)) for p in files]
