@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import errno
 import os
+import stat
 import tempfile
 from collections.abc import Iterable
 from pathlib import Path
@@ -40,9 +41,9 @@ WRITE_ONLY_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EF
 PERMISSION_ERRNOS = frozenset({errno.EACCES, errno.EPERM})
 
 
-def _forms(path: str | os.PathLike) -> tuple[Path, Path]:
+def _forms(path: str | os.PathLike) -> tuple[str, str]:
     """``path`` as written (absolute, normalised) and resolved (links followed)."""
-    return Path(os.path.abspath(path)), Path(os.path.realpath(path))
+    return os.path.abspath(path), os.path.realpath(path)
 
 
 def _within(inner: Path, outer: Path) -> bool:
@@ -50,20 +51,51 @@ def _within(inner: Path, outer: Path) -> bool:
     return inner == outer or outer in inner.parents
 
 
+def _below(inner: str, outer: str) -> bool:
+    """Whether the absolute path ``inner`` lies strictly below the absolute ``outer``."""
+    return inner.startswith(outer.rstrip(os.sep) + os.sep)
+
+
+def _input_forms(
+    source: str | os.PathLike, real_dirs: dict[str, str]
+) -> tuple[str, str, bool] | None:
+    """An input as written and resolved (:func:`_forms`) and whether it is a folder; None
+    when it does not exist. A file that is not a link is resolved as its folder (once per
+    folder, kept in ``real_dirs``) joined with its name: one ``lstat`` per file."""
+    raw = os.fspath(source)
+    try:
+        st = os.lstat(raw)
+    except (OSError, ValueError):
+        return None
+    head, name = os.path.split(raw)
+    if stat.S_ISLNK(st.st_mode) or stat.S_ISDIR(st.st_mode) or name in ("", ".", ".."):
+        return os.path.abspath(raw), os.path.realpath(raw), os.path.isdir(raw)
+    if head not in real_dirs:
+        real_dirs[head] = os.path.realpath(head or os.curdir)
+    return os.path.abspath(raw), os.path.join(real_dirs[head], name), False
+
+
+def _overlap(
+    out_forms: tuple[str, str], source: tuple[str, str, bool], replaces: bool
+) -> str | None:
+    """:func:`in_place_problem` for an output and an input given in both forms."""
+    for o, s in zip(out_forms, source[:2], strict=True):
+        if o == s:
+            return "is"
+        if replaces and _below(s, o):
+            return "contains"
+        if source[2] and _below(o, s):
+            return "lies inside"
+    return None
+
+
 def in_place_problem(
     out: str | os.PathLike, source: str | os.PathLike, replaces: bool = True
 ) -> str | None:
     """How ``out`` overlaps the input ``source`` ("is", "contains", "lies inside"), or None
     when it does not (beside it, or elsewhere, or containing it when not ``replaces``)."""
-    is_dir = os.path.isdir(source)
-    for o, s in zip(_forms(out), _forms(source), strict=True):
-        if o == s:
-            return "is"
-        if replaces and o in s.parents:
-            return "contains"
-        if is_dir and s in o.parents:
-            return "lies inside"
-    return None
+    read = _input_forms(source, {})
+    return None if read is None else _overlap(_forms(out), read, replaces)
 
 
 def check_not_in_place(
@@ -78,19 +110,21 @@ def check_not_in_place(
     export, predict's folder), deleting what it holds; False for a writer that only adds
     its report files to a folder (eval, sim, bench, calibrate ``--out``), for which an
     ``out`` containing an input is fine. Each input is compared once (duplicates are
-    skipped), so a list of every image of a dataset costs one pass.
+    skipped) and each folder resolved once, so a list of every image of a dataset is cheap.
     """
     if out is None:
         return
+    out_forms = _forms(out)
     seen: set[str] = set()
+    real_dirs: dict[str, str] = {}
     for source in inputs:
-        if source is None:
+        if source is None or os.fspath(source) in seen:
             continue
-        key = os.fspath(source)
-        if key in seen or not os.path.lexists(source):
+        seen.add(os.fspath(source))
+        read = _input_forms(source, real_dirs)
+        if read is None:
             continue  # not a path (a shipped name, "oracle", "coco"): nothing to overwrite
-        seen.add(key)
-        problem = in_place_problem(out, source, replaces)
+        problem = _overlap(out_forms, read, replaces)
         if problem is not None:
             raise DetservoError(
                 f"the output {problem} the input {source}; write it elsewhere "
