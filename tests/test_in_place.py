@@ -456,6 +456,13 @@ def test_eval_writes_its_report_into_a_folder_holding_its_inputs(canonical, tmp_
     assert predictions.read_text() == "[]" and (folder / "metrics.json").is_file()
     r = cli(*args, "--out", predictions)
     _one_line(r, predictions, predictions)  # the output is the input: still refused
+    report_copy = folder / "predictions.json"  # the name of the report's copy of them
+    report_copy.write_text("[]\n")
+    r = cli(
+        "eval", "--predictions", report_copy, "--data", canonical, "--split", "val", "--out", folder
+    )
+    _one_line(r, report_copy, report_copy)
+    assert report_copy.read_text() == "[]\n"
 
 
 def test_replacing_writers_still_refuse_an_output_holding_an_input(canonical, tmp_path, cli):

@@ -691,6 +691,8 @@ def eval_cmd(
     """
     _check_range("--threads", threads, 1)
     _check_out(out, inputs=[*(model or []), predictions, *_dataset_inputs(data)], replaces=False)
+    if out is not None and predictions is not None:  # the report keeps a copy of them
+        _check_out(out / "predictions.json", "file", [predictions])
     if write_card:
         from detservo.export.card import card_path
 
