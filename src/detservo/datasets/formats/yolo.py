@@ -140,13 +140,13 @@ def read(src: Path) -> Source:
 
 
 def _images(
-    root: Path, entry: str, split: str, yml: Path, read: list[Path]
+    root: Path, entry: str, split: str, yml: Path, opened: list[Path]
 ) -> list[tuple[Path, str, str]]:
     """(image file, canonical name, where it is listed) of one split entry; the folder
-    listed or the list file read is added to ``read``."""
+    listed or the list file read is added to ``opened``."""
     path = Path(entry) if Path(entry).is_absolute() else root / entry
     if path.is_dir() or (path.suffix == ".txt" and path.is_file()):
-        read.append(path)
+        opened.append(path)
     if path.is_dir():
         files = image_files(path)
         return [(p, f"{split}/{p.relative_to(path).as_posix()}", str(p)) for p in files]
