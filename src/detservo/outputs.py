@@ -6,7 +6,14 @@ inputs, *contains* one (replacing the output would delete it) or lies *inside* a
 folder (the output would be written into what is being read). An output beside an input
 (a sibling folder, a file in the folder of an input file) is fine. Paths are compared
 twice, as written (made absolute, ``..`` removed) and resolved (symbolic links followed),
-so neither a link to the input nor a link inside it slips through.
+so neither a link to the input nor a link inside it slips through. A writer that only
+adds report files to an existing folder and deletes nothing (``replaces=False``) may be
+given a folder that contains an input; "is" and "lies inside" are refused for every
+writer. The inputs are every file a command reads: the files a format reader opens
+(:attr:`detservo.datasets.source.Source.files`), the files an input refers to (a
+recipe's CutMix folder, a config's layouts), and where the images of a dataset or a
+folder really live (:func:`real_folders`, so that a link inside an input that points
+outward counts as well).
 
 **Writable.** :func:`check_writable` refuses an output that cannot be created: a folder
 that is a file, a file that is a folder, a broken link, a parent that takes no new
@@ -22,6 +29,7 @@ from __future__ import annotations
 
 import errno
 import os
+import stat
 import tempfile
 from collections.abc import Iterable
 from pathlib import Path
@@ -33,9 +41,9 @@ WRITE_ONLY_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EF
 PERMISSION_ERRNOS = frozenset({errno.EACCES, errno.EPERM})
 
 
-def _forms(path: str | os.PathLike) -> tuple[Path, Path]:
+def _forms(path: str | os.PathLike) -> tuple[str, str]:
     """``path`` as written (absolute, normalised) and resolved (links followed)."""
-    return Path(os.path.abspath(path)), Path(os.path.realpath(path))
+    return os.path.abspath(path), os.path.realpath(path)
 
 
 def _within(inner: Path, outer: Path) -> bool:
@@ -43,37 +51,128 @@ def _within(inner: Path, outer: Path) -> bool:
     return inner == outer or outer in inner.parents
 
 
-def in_place_problem(out: str | os.PathLike, source: str | os.PathLike) -> str | None:
-    """How ``out`` overlaps the input ``source`` ("is", "contains", "lies inside"), or None
-    when it does not (beside it, or elsewhere)."""
-    is_dir = os.path.isdir(source)
-    for o, s in zip(_forms(out), _forms(source), strict=True):
+def _below(inner: str, outer: str) -> bool:
+    """Whether the absolute path ``inner`` lies strictly below the absolute ``outer``."""
+    return inner.startswith(outer.rstrip(os.sep) + os.sep)
+
+
+def _input_forms(
+    source: str | os.PathLike, real_dirs: dict[str, str]
+) -> tuple[str, str, bool] | None:
+    """An input as written and resolved (:func:`_forms`) and whether it is a folder; None
+    when it does not exist. A file that is not a link is resolved as its folder (once per
+    folder, kept in ``real_dirs``) joined with its name: one ``lstat`` per file."""
+    raw = os.fspath(source)
+    try:
+        st = os.lstat(raw)
+    except (OSError, ValueError):
+        return None
+    head, name = os.path.split(raw)
+    if stat.S_ISLNK(st.st_mode) or stat.S_ISDIR(st.st_mode) or name in ("", ".", ".."):
+        return os.path.abspath(raw), os.path.realpath(raw), os.path.isdir(raw)
+    if head not in real_dirs:
+        real_dirs[head] = os.path.realpath(head or os.curdir)
+    return os.path.abspath(raw), os.path.join(real_dirs[head], name), False
+
+
+def _overlap(
+    out_forms: tuple[str, str], source: tuple[str, str, bool], replaces: bool
+) -> str | None:
+    """:func:`in_place_problem` for an output and an input given in both forms."""
+    for o, s in zip(out_forms, source[:2], strict=True):
         if o == s:
             return "is"
-        if o in s.parents:
+        if replaces and _below(s, o):
             return "contains"
-        if is_dir and s in o.parents:
+        if source[2] and _below(o, s):
             return "lies inside"
     return None
 
 
+def in_place_problem(
+    out: str | os.PathLike, source: str | os.PathLike, replaces: bool = True
+) -> str | None:
+    """How ``out`` overlaps the input ``source`` ("is", "contains", "lies inside"), or None
+    when it does not (beside it, or elsewhere, or containing it when not ``replaces``)."""
+    read = _input_forms(source, {})
+    return None if read is None else _overlap(_forms(out), read, replaces)
+
+
 def check_not_in_place(
-    out: str | os.PathLike | None, inputs: Iterable[str | os.PathLike | None]
+    out: str | os.PathLike | None,
+    inputs: Iterable[str | os.PathLike | None],
+    replaces: bool = True,
 ) -> None:
     """Refuse (one line naming both) an ``out`` that is, contains or lies inside one of
-    ``inputs``; None entries, inputs that do not exist and a None ``out`` are skipped."""
+    ``inputs``; None entries, inputs that do not exist and a None ``out`` are skipped.
+
+    ``replaces``: whether the writer replaces ``out`` whole (a dataset, a run folder, an
+    export, predict's folder), deleting what it holds; False for a writer that only adds
+    its report files to a folder (eval, sim, bench, calibrate ``--out``), for which an
+    ``out`` containing an input is fine. Each input is compared once (duplicates are
+    skipped) and each folder resolved once, so a list of every image of a dataset is cheap.
+    """
     if out is None:
         return
+    out_forms = _forms(out)
+    seen: set[str] = set()
+    real_dirs: dict[str, str] = {}
     for source in inputs:
-        if source is None or not os.path.lexists(source):
+        if source is None or os.fspath(source) in seen:
+            continue
+        seen.add(os.fspath(source))
+        read = _input_forms(source, real_dirs)
+        if read is None:
             continue  # not a path (a shipped name, "oracle", "coco"): nothing to overwrite
-        problem = in_place_problem(out, source)
+        problem = _overlap(out_forms, read, replaces)
         if problem is not None:
             raise DetservoError(
                 f"the output {problem} the input {source}; write it elsewhere "
                 "(beside the input is fine)",
                 where=out,
             )
+
+
+def real_folders(files: Iterable[str | os.PathLike]) -> list[Path]:
+    """The folders ``files`` really live in, each once: the resolved folder of each
+    file's (unique) parent, and the resolved parent of each file that is itself a link.
+
+    Cheap for a dataset's every image: one ``realpath`` per folder, one ``lstat`` per file.
+    """
+    folders: dict[Path, None] = {}
+    parents: set[str] = set()
+    for file in files:
+        parent = os.path.dirname(os.path.abspath(file))
+        if parent not in parents:
+            parents.add(parent)
+            folders[Path(os.path.realpath(parent))] = None
+        if os.path.islink(file):
+            folders[Path(os.path.realpath(file)).parent] = None
+    return list(folders)
+
+
+def dataset_folders(dataset) -> list[Path]:
+    """A loaded canonical dataset (:class:`detservo.datasets.canonical.Dataset`) as
+    inputs: its folder and the folders its images really live in (:func:`real_folders`)."""
+    images = (split.image_path(i) for split in dataset.splits.values() for i in range(len(split)))
+    return [Path(dataset.root), *real_folders(images)]
+
+
+def dataset_inputs(root: str | os.PathLike | None) -> list[Path]:
+    """The canonical dataset at ``root`` as inputs (:func:`dataset_folders`). A folder
+    that is not a readable dataset is only itself: the command that reads it says what
+    is wrong with it."""
+    if root is None:
+        return []
+    root = Path(root)
+    if not (root / "dataset.yaml").is_file():
+        return [root]
+    from detservo.datasets.canonical import load
+
+    try:
+        return dataset_folders(load(root))
+    except DetservoError:
+        return [root]
 
 
 def check_writable(path: str | os.PathLike | None, kind: str = "folder") -> None:
@@ -112,9 +211,11 @@ def check_output(
     out: str | os.PathLike | None,
     inputs: Iterable[str | os.PathLike | None] = (),
     kind: str = "folder",
+    replaces: bool = True,
 ) -> None:
-    """:func:`check_writable` and :func:`check_not_in_place`: the checks of every writer."""
-    check_not_in_place(out, inputs)
+    """:func:`check_writable` and :func:`check_not_in_place` (``replaces`` as there): the
+    checks of every writer."""
+    check_not_in_place(out, inputs, replaces)
     check_writable(out, kind)
 
 
