@@ -545,17 +545,22 @@ def train_cmd(
     resume: Annotated[
         bool,
         typer.Option(
-            help="Continue the run in OUT from weights/last.pt, under its saved recipe: the "
-            "command that started the run, repeated with --resume, continues it "
-            "(--epochs, --workers and --precision may change; other changes are refused; "
-            "a finished run has nothing left to do and exits 0)."
+            help="Continue the run in OUT from weights/last.pt, under its saved recipe and "
+            "--max-steps: the command that started the run, repeated with --resume, "
+            "continues it from any folder (--epochs, --workers and --precision may change; "
+            "other changes, an edited augmentation file included, are refused; a finished "
+            "run has nothing left to do and exits 0)."
         ),
     ] = False,
     force: Annotated[
         bool, typer.Option(help="With --resume: accept changed training annotations.")
     ] = False,
     max_steps: Annotated[
-        int | None, typer.Option(help="Cap the steps per epoch (smoke tests).")
+        int | None,
+        typer.Option(
+            help="Cap the steps per epoch (smoke tests); part of the run: --resume keeps it "
+            "and refuses another value."
+        ),
     ] = None,
 ):
     """Fine-tune a torchvision detector and write its run folder.

@@ -8,8 +8,11 @@ A checkpoint is a dict of tensors, numbers, strings, lists and dicts:
 - ``rng``: the global random states (torch, Python, NumPy; the data order and each
   image's augmentation follow from the seed and the epoch, :mod:`detservo.training.resume`),
   and for fp16 runs ``scaler``, the loss scaler's state;
-- ``recipe`` (the resolved config), ``spec`` (the dataset spec: classes and sizes),
-  ``annotations_hash`` (of the training annotations, to refuse resuming on other data).
+- ``recipe`` (the resolved config, its ``augment`` an absolute path), ``spec`` (the
+  dataset spec: classes and sizes), ``annotations_hash`` (of the training annotations, to
+  refuse resuming on other data), ``augment_sha256`` (of the augmentation recipe's parsed
+  values, to refuse resuming with another augmentation), ``max_steps_per_epoch``
+  (``--max-steps``, None for whole epochs).
 
 Nothing in it needs code to unpickle, so :func:`load_checkpoint` uses
 ``torch.load(weights_only=True)`` and refuses anything else with a clear message.

@@ -2,9 +2,10 @@
 
 One epoch: for each batch, loss = sum of the detector's losses, SGD/AdamW step at
 the scheduled learning rate; then validation (darknet-style mAP at IoU 0.5 and
-0.75 through :mod:`detservo.evaluation`), the epoch's row in ``metrics.csv`` and
-``train_log.jsonl``, curves and sample predictions as PNG, and ``weights/last.pt``
-(and ``best.pt`` when mAP@0.5 improved), each written atomically. Training stops
+0.75 through :mod:`detservo.evaluation`), then, in this order, ``weights/best.pt``
+(when mAP@0.5 improved), the epoch's row in ``metrics.csv`` and ``train_log.jsonl``,
+curves and sample predictions as PNG, and last ``weights/last.pt``, the checkpoint
+``--resume`` continues from, each written atomically. Training stops
 after ``patience`` validations without improvement. Without a val split nothing is
 validated and ``best.pt`` is the epoch of the lowest mean training loss.
 
@@ -15,11 +16,13 @@ Where a run starts and how it continues (the run folder, ``--resume``) is
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import math
 import random
+import shutil
 import sys
 import time
 from collections.abc import Mapping
@@ -53,7 +56,7 @@ from detservo.training.freeze import apply_freeze, batchnorm_layers, train_mode
 from detservo.training.init_weights import init_weights
 from detservo.training.plots import plot_curves, plot_samples
 from detservo.training.precision import autocast_dtype
-from detservo.training.recipe import TrainRecipe
+from detservo.training.recipe import TrainRecipe, augment_digest
 from detservo.training.registry import build_model, set_inference_limits, set_roi_samples
 from detservo.training.schedule import learning_rate
 from detservo.training.split_predictions import predict_split
@@ -95,8 +98,13 @@ class TrainResult:
     def summary(self) -> str:
         """One line: the best val mAP, or that nothing was validated, and the checkpoints."""
         folder = f"run folder {self.run_dir}"
-        if self.best_epoch is None:
+        if not self.history:
             return f"no epoch trained; {folder}"
+        if self.best_epoch is None:
+            return (
+                f"no epoch validated: weights/last.pt holds epoch {self.last_epoch}, "
+                f"no weights/best.pt; {folder}"
+            )
         if not self.validated:
             loss = next(r["loss"] for r in self.history if r["epoch"] == self.best_epoch)
             return (
@@ -160,11 +168,19 @@ def train(
     try:
         try:
             trainer = Trainer(
-                ctx, Path(data), recipe, Path(out), resume, force, explicit_train, overrides or {}
+                ctx,
+                Path(data),
+                recipe,
+                Path(out),
+                resume,
+                force,
+                explicit_train,
+                overrides or {},
+                max_steps_per_epoch,
             )
         except KeyboardInterrupt:
             raise _interrupted_in_setup(Path(out)) from None
-        return trainer.run(max_steps_per_epoch)
+        return trainer.run()
     finally:
         distributed.teardown(ctx)
 
@@ -195,6 +211,7 @@ class Trainer:
         force: bool,
         explicit_train: bool,
         overrides: Mapping[str, Any],
+        max_steps: int | None = None,
     ):
         self.ctx, self.data, self.out = ctx, data, out
         self.dataset = load(data)
@@ -207,17 +224,31 @@ class Trainer:
         self.last_path = out / "weights" / "last.pt"
         checkpoint = resume.checkpoint_to_resume(out, self.ann_hash, force) if resuming else None
         self.resume_note = self.nothing_left = None
+        self.validate_last = self.made_folder = False
+        self.resuming = checkpoint is not None
         if checkpoint:
             saved = resume.recipe_from_checkpoint(checkpoint["recipe"])
-            recipe = resume.resumed_recipe(saved, recipe, overrides, out, checkpoint["epoch"])
+            recipe = resume.resumed_recipe(
+                saved,
+                recipe,
+                overrides,
+                out,
+                checkpoint["epoch"],
+                augment_sha256=checkpoint.get("augment_sha256"),
+            )
+            self.max_steps = resume.resumed_max_steps(checkpoint, max_steps, out)
             self.resume_note = resume.schedule_note(
                 saved, recipe, checkpoint["step"], checkpoint["epoch"]
             )
             self.nothing_left = resume.nothing_left(checkpoint, recipe)
+            self.validate_last = resume.last_epoch_unvalidated(checkpoint, recipe)
         else:
-            recipe = recipe.replace(**overrides)
+            recipe = _absolute_augment(recipe.replace(**overrides))
+            self.max_steps = max_steps
+            self.made_folder = not out.exists()
             resume.claim_run_folder(out, ctx.is_main)
         self.recipe = recipe
+        self.augment_sha256 = augment_digest(recipe.augment)
         self.model = self._build_model(recipe)
         if checkpoint:
             self.model.load_state_dict(checkpoint.get("train_model", checkpoint["model"]))
@@ -315,26 +346,112 @@ class Trainer:
             **kwargs,
         )
 
-    def run(self, max_steps_per_epoch: int | None = None) -> TrainResult:
-        """Train the epochs left; Ctrl-C raises :class:`TrainingInterrupted`."""
-        if self.nothing_left:
+    def run(self) -> TrainResult:
+        """Train the epochs left; Ctrl-C raises :class:`TrainingInterrupted`, a failed
+        allocation a one-line DetservoError (:meth:`_out_of_memory`)."""
+        self._keep_logged_epochs()
+        if self.nothing_left and not self.validate_last:
             if self.ctx.is_main:
                 sys.stderr.write(f"note: {self.nothing_left}\n")
             return self._result()
         try:
-            return self._run(max_steps_per_epoch)
+            if self.validate_last:
+                return self._validate_last_epoch()
+            return self._run()
         except KeyboardInterrupt:
             self.log.event({"event": "interrupted", "during": self.during})
             raise TrainingInterrupted(
                 self.out, self.during, self.epochs_saved, self.recipe.epochs
             ) from None
+        except RuntimeError as exc:  # torch.OutOfMemoryError is one
+            if not _is_allocation_failure(exc):
+                raise
+            raise self._out_of_memory(exc) from None
 
-    def _run(self, max_steps_per_epoch: int | None) -> TrainResult:
+    def _keep_logged_epochs(self) -> None:
+        """A resumed run's logs hold the epochs of its last.pt, no more: the rows of an
+        epoch whose last.pt was not written (a failed write) are dropped, as the epoch is
+        trained again."""
+        if self.epoch == 0:
+            return
+        dropped = self.log.keep_epochs(self.epoch)
+        if dropped and self.ctx.is_main:
+            line = (
+                f"the logs' rows of epoch {', '.join(map(str, dropped))} were dropped: "
+                f"{self.last_path} holds epoch {self.epoch}, the run continues from it"
+            )
+            self.log.event({"event": "log_cut", "epochs": dropped, "note": line})
+            sys.stderr.write(f"note: {line}\n")
+
+    def _out_of_memory(self, exc: RuntimeError) -> DetservoError:
+        """One line for a failed allocation, naming the recipe's batch size and input size;
+        the run folder is removed when this run made it and no checkpoint was saved."""
+        recipe = self.recipe
+        size = recipe.input_size
+        if recipe.input_width is not None:
+            size = f"{recipe.input_size} x {recipe.input_width}"
+        b = recipe.batch_size
+        where = "GPU memory" if isinstance(exc, torch.OutOfMemoryError) else "memory"
+        line = (
+            f"out of {where} {self.during} at batch_size {b} and input_size {size}: lower "
+            f"batch_size (--batch-size {max(1, b // 2)}) or input_size in the recipe"
+        )
+        if self.epochs_saved == 0 and self.ctx.is_main and not self.resuming:
+            line += f"; nothing saved, {self._undo_run_folder()}"
+        return DetservoError(line)
+
+    def _undo_run_folder(self) -> str:
+        """Remove what this run, stopped before its first checkpoint, wrote: the run folder
+        when it made it, else its files (an empty folder stays empty); says which."""
+        if self.made_folder:
+            shutil.rmtree(self.out, ignore_errors=True)
+            return f"{self.out} removed"
+        for name in resume.RUN_FILES:
+            (self.out / name).unlink(missing_ok=True)
+        with contextlib.suppress(OSError):
+            (self.out / "weights").rmdir()
+        return f"the run's files removed from {self.out}"
+
+    def _validate_last_epoch(self) -> TrainResult:
+        """A resumed run whose epochs are all trained but whose last epoch was trained
+        under a plan of more epochs, so not validated: validate it as the last epoch of a
+        run is, and save its rows, best.pt (when improved) and last.pt."""
+        epoch, recipe = self.epoch, self.recipe
+        if self.ctx.is_main:
+            sys.stderr.write(
+                f"note: the run has trained {epoch} of {recipe.epochs} epochs; epoch {epoch} "
+                f"was not validated (val_every {recipe.val_every}): validating it as the "
+                "last epoch\n"
+            )
+        self._write_config()
+        self.log.event({"event": "validate_last", "epoch": epoch})
+        row = dict(self.history[-1])
+        improved, predictions = self._validate_epoch(epoch, row)
+        self.history[-1] = row
+        self.log.keep_epochs(epoch - 1)
+        self.during = f"while saving epoch {epoch}"
+        self.save(row, improved, predictions)
+        distributed.barrier(self.ctx)
+        return self._end()
+
+    def _validate_epoch(self, epoch: int, row: dict) -> tuple[bool, list[dict]]:
+        """BatchNorm re-estimation and validation of ``epoch`` into ``row``; whether its
+        score (val mAP@0.5, else minus the loss) is the best so far, and the predictions."""
+        self.during = f"in epoch {epoch}'s BatchNorm re-estimation"
+        self.recalibrate()
+        self.during = f"in epoch {epoch}'s validation"
+        predictions = self.validate(row)
+        score = row.get("map50", -row["loss"])
+        improved = score > self.best
+        self.best, self.stale = (score, 0) if improved else (self.best, self.stale + 1)
+        if improved:
+            self.best_epoch = epoch
+        return improved, predictions
+
+    def _run(self) -> TrainResult:
         recipe = self.recipe
         steps = (
-            len(self.loader)
-            if max_steps_per_epoch is None
-            else min(len(self.loader), max_steps_per_epoch)
+            len(self.loader) if self.max_steps is None else min(len(self.loader), self.max_steps)
         )
         self._write_config()
         if self.resume_note and self.ctx.is_main:
@@ -361,22 +478,16 @@ class Trainer:
             self.during = f"in epoch {epoch}'s training"
             row = self.train_epoch(steps, steps * recipe.epochs)
             self.epoch = epoch
-            validate = epoch % recipe.val_every == 0 or epoch == recipe.epochs
             improved, predictions = False, []
-            if validate:
-                self.during = f"in epoch {epoch}'s BatchNorm re-estimation"
-                self.recalibrate()
-                self.during = f"in epoch {epoch}'s validation"
-                predictions = self.validate(row)
-                score = row.get("map50", -row["loss"])
-                improved = score > self.best
-                self.best, self.stale = (score, 0) if improved else (self.best, self.stale + 1)
-                if improved:
-                    self.best_epoch = epoch
+            if epoch % recipe.val_every == 0 or epoch == recipe.epochs:
+                improved, predictions = self._validate_epoch(epoch, row)
             self.history.append(row)
             self.during = f"while saving epoch {epoch}"
             self.save(row, improved, predictions)
             distributed.barrier(self.ctx)
+        return self._end()
+
+    def _end(self) -> TrainResult:
         self.during = "after the last epoch"
         result = self._result()
         self.log.event(
@@ -472,16 +583,8 @@ class Trainer:
         device = self.ctx.device
         images = [im.to(device) for im in images]
         targets = [{k: v.to(device) for k, v in t.items()} for t in targets]
-        try:
-            with torch.autocast(
-                device.type, dtype=self.amp_dtype, enabled=self.amp_dtype is not None
-            ):
-                loss = sum(self.net(images, targets).values())
-        except torch.OutOfMemoryError:
-            b = self.recipe.batch_size
-            raise DetservoError(
-                f"out of memory at batch size {b}; try --batch-size {max(1, b // 2)}"
-            ) from None
+        with torch.autocast(device.type, dtype=self.amp_dtype, enabled=self.amp_dtype is not None):
+            loss = sum(self.net(images, targets).values())
         value = loss.item()
         if not math.isfinite(value):
             raise DetservoError(
@@ -548,7 +651,10 @@ class Trainer:
         )
 
     def save(self, row: dict, improved: bool, predictions: list[dict]) -> None:
-        """Rank 0: last.pt (and best.pt), the log rows, the curves and sample pictures."""
+        """Rank 0, in this order: best.pt (when the score improved), the log rows, the curves
+        and sample pictures, then last.pt. A write that fails leaves last.pt at the epoch
+        before, so ``--resume`` trains this epoch again (and :meth:`_Log.keep_epochs` drops
+        the rows of epochs after last.pt's)."""
         if not self.ctx.is_main:
             return
         recipe = self.recipe
@@ -568,13 +674,13 @@ class Trainer:
             "recipe": to_dict(recipe),
             "spec": self.dataset.spec.to_dict(),
             "annotations_hash": self.ann_hash,
+            "augment_sha256": self.augment_sha256,
+            "max_steps_per_epoch": self.max_steps,
         }
         if self.ema is not None:
             state["train_model"] = self.model.state_dict()
         if self.scaler is not None:  # fp16 loss scaling, part of the optimiser state
             state["scaler"] = self.scaler.state_dict()
-        save_checkpoint(self.last_path, state)
-        self.epochs_saved = self.epoch
         if improved:
             save_checkpoint(self.out / "weights" / "best.pt", state)
         self.log.epoch(row)
@@ -587,6 +693,9 @@ class Trainer:
                 self.out / "samples.png",
                 n=recipe.sample_images,
             )
+        # last.pt is what --resume continues from: written once the epoch's other files are
+        save_checkpoint(self.last_path, state)
+        self.epochs_saved = self.epoch
 
     def _write_config(self) -> None:
         if not self.ctx.is_main:
@@ -600,6 +709,23 @@ class Trainer:
         }
         with atomic_file(self.out / "config.yaml") as tmp:
             tmp.write_text(yaml.safe_dump(config, sort_keys=False), encoding="utf-8")
+
+
+_ALLOCATION_FAILED = ("DefaultCPUAllocator", "can't allocate memory", "out of memory")
+
+
+def _is_allocation_failure(exc: RuntimeError) -> bool:
+    """Whether torch failed to allocate a tensor (CPU allocator or CUDA out of memory)."""
+    if isinstance(exc, torch.OutOfMemoryError):
+        return True
+    return any(words in str(exc) for words in _ALLOCATION_FAILED)
+
+
+def _absolute_augment(recipe: TrainRecipe) -> TrainRecipe:
+    """``recipe`` with its augmentation recipe's path made absolute (from the working folder)."""
+    if recipe.augment is None or Path(recipe.augment).is_absolute():
+        return recipe
+    return recipe.replace(augment=str(Path(recipe.augment).resolve()))
 
 
 def _make_optimizer(model: torch.nn.Module, recipe: TrainRecipe) -> torch.optim.Optimizer:
@@ -623,6 +749,33 @@ class _Log:
             line = json.dumps({"time": time.time(), **record}, default=str) + "\n"
             append_whole(self.out / "train_log.jsonl", line)
 
+    def keep_epochs(self, last: int) -> list[int]:
+        """Drop the rows of epochs after ``last`` (those of a run whose last.pt was not
+        written after them) from metrics.csv and train_log.jsonl, each file replaced
+        whole; returns the epochs dropped."""
+        if not self.enabled:
+            return []
+        dropped = set()
+        log = self.out / "train_log.jsonl"
+        if log.is_file():
+            lines = log.read_text(encoding="utf-8").splitlines(keepends=True)
+            later = [_epoch_of_event(line, last) for line in lines]
+            kept = [line for line, epoch in zip(lines, later, strict=True) if epoch is None]
+            dropped.update(epoch for epoch in later if epoch is not None)
+            if len(kept) < len(lines):
+                _replace_text(log, "".join(kept))
+        metrics = self.out / "metrics.csv"
+        if metrics.is_file():
+            with open(metrics, newline="", encoding="utf-8") as f:
+                rows = list(csv.reader(f))
+            kept = rows[:1] + [r for r in rows[1:] if not _later_epoch(r, last)]
+            dropped.update(int(r[0]) for r in rows[1:] if _later_epoch(r, last))
+            if len(kept) < len(rows):
+                text = io.StringIO(newline="")
+                csv.writer(text).writerows(kept)
+                _replace_text(metrics, text.getvalue())
+        return sorted(dropped)
+
     def epoch(self, row: dict) -> None:
         if not self.enabled:
             return
@@ -639,3 +792,28 @@ class _Log:
             writer.writeheader()
         writer.writerow({k: row.get(k, "") for k in columns})
         append_whole(path, text.getvalue())
+
+
+def _epoch_of_event(line: str, last: int) -> int | None:
+    """The epoch of a train_log.jsonl line that records an epoch after ``last``, else None."""
+    try:
+        record = json.loads(line)
+    except ValueError:
+        return None
+    if not isinstance(record, dict) or record.get("event") != "epoch":
+        return None
+    epoch = record.get("epoch")
+    return epoch if isinstance(epoch, int) and epoch > last else None
+
+
+def _later_epoch(row: list[str], last: int) -> bool:
+    """Whether a metrics.csv row (epoch first) is of an epoch after ``last``."""
+    try:
+        return int(row[0]) > last
+    except (IndexError, ValueError):
+        return False
+
+
+def _replace_text(path: Path, text: str) -> None:
+    with atomic_file(path) as tmp:
+        tmp.write_text(text, encoding="utf-8", newline="")

@@ -18,6 +18,8 @@ same files (a test holds them equal).
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import math
 import re
 from dataclasses import dataclass, field
@@ -26,7 +28,7 @@ from typing import Any, Literal
 
 import yaml
 
-from detservo.config import SafeLoader, from_dict, read_yaml
+from detservo.config import SafeLoader, from_dict, read_yaml, to_dict
 from detservo.errors import ConfigError
 from detservo.resources import shipped
 
@@ -238,21 +240,37 @@ def read_recipe_yaml(path: str | Path) -> Any:
 
 
 def load_recipe(path: str | Path | dict | None = None) -> TrainRecipe:
-    """Load a recipe (None: :data:`DEFAULT_RECIPE`); a relative ``augment`` path is taken
-    relative to the recipe's folder."""
+    """Load a recipe (None: :data:`DEFAULT_RECIPE`). A relative ``augment`` path is taken
+    relative to the recipe's folder (else to the working folder) and kept as an absolute
+    path, so that the run's saved recipe names the same file from any working folder."""
     if path is None:
         path = DEFAULT_RECIPE
     if isinstance(path, dict):
         return from_dict(TrainRecipe, path, where="<dict>")
     recipe = from_dict(TrainRecipe, read_recipe_yaml(path) or {}, where=str(path))
-    if isinstance(path, (str, Path)) and recipe.augment and not Path(recipe.augment).is_absolute():
+    if recipe.augment and not Path(recipe.augment).is_absolute():
         beside = Path(path).parent / recipe.augment
         if beside.exists():
-            recipe = dataclasses.replace(recipe, augment=str(beside))
-        elif not Path(recipe.augment).exists():
+            recipe = dataclasses.replace(recipe, augment=str(beside.resolve()))
+        elif Path(recipe.augment).exists():
+            recipe = dataclasses.replace(recipe, augment=str(Path(recipe.augment).resolve()))
+        else:
             raise ConfigError(
                 f"augment: {recipe.augment} is neither beside the recipe ({beside}) nor "
                 "relative to the working folder",
                 where=path,
             )
     return recipe
+
+
+def augment_digest(path: str | Path | None) -> str | None:
+    """SHA-256 of an augmentation recipe's parsed content (its values as canonical JSON:
+    comments and layout do not count), None for no augmentation. Two files that give the
+    same augmentation have the same digest, wherever they lie."""
+    if path is None:
+        return None
+    from detservo.augment.recipe import load_recipe as load_augment_recipe
+
+    values = to_dict(load_augment_recipe(path))
+    blob = json.dumps(values, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()

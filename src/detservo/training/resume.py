@@ -7,7 +7,10 @@ that holds ``weights/last.pt`` is continued only with ``--resume``
 resolves to (its recipe file with the command-line values applied, or the saved recipe
 with them) must equal the saved one except for :data:`RESUME_MAY_CHANGE`
 (:func:`resumed_recipe`), so that repeating the command that started a run, with
-``--resume``, always continues it.
+``--resume``, always continues it. The augmentation recipe is saved by its absolute path
+and compared by its content (:func:`resumed_augment`), so that the run resumes from any
+working folder and under any path to the same file; ``--max-steps`` is part of the run
+(:func:`resumed_max_steps`).
 
 What makes a resumed run end with the weights of an uninterrupted one, bit for bit: the
 checkpoint holds the model, the optimiser state, the step and epoch counters and the
@@ -32,7 +35,7 @@ import torch
 from detservo.config import from_dict, to_dict
 from detservo.errors import ConfigError, DetservoError
 from detservo.training.checkpoint import load_checkpoint
-from detservo.training.recipe import TrainRecipe
+from detservo.training.recipe import TrainRecipe, augment_digest
 
 RESUME_MAY_CHANGE = ("epochs", "workers", "precision")
 """Recipe values a resumed run may change: how far it trains, and how the same
@@ -147,11 +150,15 @@ def resumed_recipe(
     overrides: Mapping[str, Any],
     where,
     epochs_done: int,
+    augment_sha256: str | None = None,
 ) -> TrainRecipe:
     """The recipe a resumed run continues under: the ``saved`` one, with the values in
     :data:`RESUME_MAY_CHANGE` taken from what this command resolves to, ``given`` (a
     recipe passed again; None: the saved one) with ``overrides`` (command-line values)
     applied. Any other difference from the saved recipe is refused, with the reason.
+
+    The augmentation recipe is compared by content (:func:`resumed_augment`) when the
+    checkpoint holds its digest ``augment_sha256``, else by path.
 
     More or fewer epochs are safe because the learning rate is a pure function of the
     optimiser step and the planned total (:mod:`detservo.training.schedule`): from the
@@ -166,8 +173,10 @@ def resumed_recipe(
         raise DetservoError(exc.problem, where=where) from None
     saved_values, resolved_values = to_dict(saved), to_dict(resolved)
     changes: dict[str, Any] = {}
+    if augment_sha256 is not None:
+        changes["augment"] = resumed_augment(saved.augment, resolved.augment, augment_sha256, where)
     for key, value in resolved_values.items():
-        if value == saved_values[key]:
+        if value == saved_values[key] or key in changes:
             continue
         if key in RESUME_MAY_CHANGE:
             changes[key] = getattr(resolved, key)
@@ -191,6 +200,69 @@ def resumed_recipe(
             where=where,
         )
     return saved.replace(**changes)
+
+
+def resumed_augment(saved: str | None, given: str | None, saved_sha256: str, where) -> str | None:
+    """The augmentation recipe a resumed run reads: ``given`` (the one this command
+    resolves to; the saved path when no recipe is passed again) when its content is that
+    of the run's (digest ``saved_sha256``), wherever it lies. A missing file, or one that
+    gives another augmentation (edited since the run started, or another file), is
+    refused with the reason."""
+    if given is None or saved is None:
+        if given == saved:
+            return None
+        asked = "no augment" if given is None else f"augment {given!r}"
+        raise DetservoError(
+            f"--resume continues the run under its saved recipe: {asked} in the recipe "
+            f"differs from the run's {saved!r} (the run so far was augmented by it); start a "
+            "new run in another --out to change it",
+            where=where,
+        )
+    if not Path(given).is_file():
+        raise DetservoError(
+            f"the run's augmentation recipe {given} is not found; pass --recipe with a "
+            "recipe whose augment file gives the same augmentation",
+            where=where,
+        )
+    if augment_digest(given) != saved_sha256:
+        raise DetservoError(
+            f"--resume continues the run under its saved recipe: the augmentation recipe "
+            f"{given} gives another augmentation than the run started with (edited since, "
+            "or another file: its values differ; the run so far was augmented by it); "
+            "start a new run in another --out to change it",
+            where=where,
+        )
+    return str(Path(given).resolve())
+
+
+def resumed_max_steps(checkpoint: dict, given: int | None, where) -> int | None:
+    """The cap on steps per epoch of a resumed run: the run's own (``--max-steps`` is part
+    of the run, as the batch size is); ``given`` must be None or equal to it. A checkpoint
+    that does not record it takes ``given``."""
+    if "max_steps_per_epoch" not in checkpoint:
+        return given
+    saved = checkpoint["max_steps_per_epoch"]
+    if given is not None and given != saved:
+        theirs = "no cap" if saved is None else saved
+        raise DetservoError(
+            f"--resume continues the run under its saved recipe: --max-steps {given} differs "
+            f"from the run's {theirs} (the step count and the learning-rate schedule were "
+            "made with it); start a new run in another --out to change it",
+            where=where,
+        )
+    return saved
+
+
+def last_epoch_unvalidated(checkpoint: dict, recipe: TrainRecipe) -> bool:
+    """Whether a resumed run ends at the checkpoint's epoch (``recipe.epochs`` of them are
+    done) though that epoch was not validated: it was trained under a plan of more epochs
+    (validation every ``val_every``, and after the planned last), so its score, and best.pt,
+    are still to be made. The checkpoint's recipe is the one that epoch was trained under."""
+    done = checkpoint["epoch"]
+    if done == 0 or done != recipe.epochs:
+        return False
+    planned = recipe_from_checkpoint(checkpoint["recipe"])
+    return done % planned.val_every != 0 and done != planned.epochs
 
 
 def nothing_left(checkpoint: dict, recipe: TrainRecipe) -> str | None:
