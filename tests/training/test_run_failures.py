@@ -155,6 +155,11 @@ def test_a_failed_allocation_is_one_line_and_leaves_no_run_folder(
     r = run_cli(cli, tiny, recipe, empty)
     assert r.error_lines[0].endswith(f"nothing saved, the run's files removed from {empty}")
     assert list(empty.iterdir()) == []
+    r = run_cli(cli, tiny, recipe_file(tmp_path, batch_size=1, input_size=320), run)
+    assert r.error_lines[0].startswith(
+        "error: out of memory in epoch 1's training at batch_size 1 and input_size 320: lower "
+        "input_size in the recipe; "
+    )
 
 
 def test_a_failed_allocation_on_resume_leaves_the_run_as_it_was(tiny, tmp_path, cli, monkeypatch):

@@ -392,9 +392,10 @@ class Trainer:
             size = f"{recipe.input_size} x {recipe.input_width}"
         b = recipe.batch_size
         where = "GPU memory" if isinstance(exc, torch.OutOfMemoryError) else "memory"
+        lower = f"batch_size (--batch-size {b // 2}) or input_size" if b > 1 else "input_size"
         line = (
             f"out of {where} {self.during} at batch_size {b} and input_size {size}: lower "
-            f"batch_size (--batch-size {max(1, b // 2)}) or input_size in the recipe"
+            f"{lower} in the recipe"
         )
         if self.epochs_saved == 0 and self.ctx.is_main and not self.resuming:
             line += f"; nothing saved, {self._undo_run_folder()}"
