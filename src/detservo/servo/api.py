@@ -58,6 +58,7 @@ from detservo.servo.kinematics import (
     in_reach_xy,
     point_in_base,
 )
+from detservo.servo.pose_history import PoseHistory
 from detservo.servo.robot import RobotConfig, load_robot
 from detservo.servo.sequencing import Observation, State, TaskSequencer, Transition
 from detservo.servo.targets import (
@@ -111,6 +112,7 @@ class ServoOutput:
     estimate: np.ndarray | None  # tracked target position, odom frame
     measured: bool  # this frame gave an accepted measurement
     transitions: list[Transition] = field(default_factory=list)  # new this cycle
+    frame_skipped: str | None = None  # why this frame's detections were not used
 
 
 Detector = Callable[[Any], Sequence[Any]]
@@ -123,6 +125,15 @@ class VisualServo:
     ``classes``: the detector's classes in id order, each with ``name``, ``width``,
     ``height`` (metres). ``detector``: ``frame -> [(box_xyxy, class_id, score), ...]``
     (or :class:`~detservo.servo.tracking.Detection`), used when ``step`` gets a frame.
+
+    Latency: ``step`` records each cycle's odometry pose and gripper position in a
+    :class:`~detservo.servo.pose_history.PoseHistory` of ``pose_history_s`` seconds. A
+    frame given with its exposure time (``step(..., frame_time=t_e)``) is triangulated
+    with the pose of ``t_e`` (``latency_compensation=True``) or with the current one
+    (``False``: what a robot that ignores its latency does). A frame exposed before the
+    history, or after the cycle's time, is skipped (``ServoOutput.frame_skipped`` says
+    why) and counts as a frame without the target. A ``t`` before the previous cycle's
+    restarts the history.
     """
 
     def __init__(
@@ -131,6 +142,8 @@ class VisualServo:
         classes: Sequence[Any] = RCLL_CLASSES,
         detector: Detector | None = None,
         geometry: MachineGeometry | None = None,
+        latency_compensation: bool = True,
+        pose_history_s: float = 1.0,
     ):
         self.robot = robot if isinstance(robot, RobotConfig) else load_robot(robot)
         self.classes = list(classes)
@@ -147,6 +160,8 @@ class VisualServo:
         self._prev_state: State | None = None
         self._prev_step: str | None = None
         self._logged = 0
+        self.latency_compensation = bool(latency_compensation)
+        self.poses = PoseHistory(pose_history_s)
 
     # ------------------------------------------------------------------ setup
     def _class(self, kind: str) -> tuple[int, float, float]:
@@ -201,6 +216,7 @@ class VisualServo:
         self._seen_navigating = False
         self._scan_index = 0
         self._dither_index = 0
+        self.poses.clear()
 
     @property
     def transitions(self) -> list[Transition]:
@@ -245,8 +261,11 @@ class VisualServo:
         frame: Any = None,
         detections: Sequence[Any] | None = None,
         nav_status: NavStatus = "active",
+        frame_time: float | None = None,
     ) -> ServoOutput:
-        """One control cycle. Give ``frame`` (run through the detector) or ``detections``."""
+        """One control cycle at time ``t`` (s) with the odometry pose and gripper position
+        of ``t``. Give ``frame`` (run through the detector) or ``detections``, and
+        ``frame_time``, the frame's exposure time (s, same clock as ``t``; None: ``t``)."""
         seq = self._need_seq()
         if nav_status not in ("active", "reached", "failed"):
             raise DetservoError(
@@ -264,14 +283,18 @@ class VisualServo:
         T_odom_base: Pose2 = (float(pose[0]), float(pose[1]), float(pose[2]))
         if detections is None and frame is not None:
             detections = self.detect(frame)
+        if self.poses.newest is not None and t < self.poses.newest:
+            self.poses.clear()  # the clock went back: the poses recorded are of another time
+        self.poses.add(t, T_odom_base, grip)
+        T_odom_cam, skipped = self._exposure_camera(t, frame_time, T_odom_base, grip)
+        if skipped is not None:
+            detections = []
 
         # the grasp is open loop: the tracker stops once it starts (the fingers hide the object)
         upd = TrackUpdate(False, self.tracker.estimate)
         if seq.state in (State.SEARCH, State.MOVE, State.FINE_TUNE):
             upd = self.tracker.update(
-                detections or [],
-                T_odom_camera(T_odom_base, grip, self.robot),
-                standing=seq.state == State.FINE_TUNE,
+                detections or [], T_odom_cam, standing=seq.state == State.FINE_TUNE
             )
         support = upd.estimate + self._to_support
         g_odom = gripper_target(support, self.task, self.normal_yaw, self.robot.targets)
@@ -287,7 +310,31 @@ class VisualServo:
         self._nav_arrived = nav_status == "reached"
         obs = self._observe(t, T_odom_base, grip, upd, b_target, g_axes, nav_status)
         seq.update(obs)
-        return self._command(t, T_odom_base, grip, upd, g_odom, b_target, g_axes)
+        out = self._command(t, T_odom_base, grip, upd, g_odom, b_target, g_axes)
+        out.frame_skipped = skipped
+        return out
+
+    def _exposure_camera(
+        self, t: float, frame_time: float | None, T_odom_base: Pose2, grip: np.ndarray
+    ) -> tuple[np.ndarray, str | None]:
+        """The camera pose (odom, 4x4) the frame is triangulated with, and the reason to
+        skip the frame (None to use it): the pose of the exposure time ``frame_time`` from
+        the history with latency compensation, else the current one (class doc)."""
+        now = T_odom_camera(T_odom_base, grip, self.robot)
+        if frame_time is None:
+            return now, None
+        te = float(frame_time)
+        if not math.isfinite(te):
+            return now, f"frame time {frame_time!r} is not a finite number"
+        if te > t:
+            return now, f"frame exposed at {te:.3f} s is after the cycle time {t:.3f} s"
+        if not self.latency_compensation or te == t:
+            return now, None
+        found = self.poses.at(te)
+        if isinstance(found, str):
+            return now, found
+        pose_e, grip_e = found
+        return T_odom_camera(pose_e, grip_e, self.robot), None
 
     def _observe(self, t, T_odom_base, grip, upd, b_target, g_axes, nav_status) -> Observation:
         sc = self.robot.sequencing
