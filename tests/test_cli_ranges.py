@@ -26,6 +26,8 @@ RANGE_CASES = [
     ((*SIM, "--slip", "-1"), "--slip must be >= 0, got -1.0"),
     ((*SIM, "--false-positives", "-1"), "--false-positives must be >= 0, got -1.0"),
     ((*SIM, "--score", "1.5"), "--score must be in [0, 1], got 1.5"),
+    ((*SIM, "--latency", "-0.1"), "--latency must be >= 0, got -0.1"),
+    ((*BENCH, "--latency", "nan"), "--latency must be >= 0, got nan"),
     ((*BENCH, "--workers", "0"), "--workers must be >= 1, got 0"),
     ((*BENCH, "--workers", "-2"), "--workers must be >= 1, got -2"),
     ((*BENCH, "--attempts", "0"), "--attempts must be >= 1, got 0"),

@@ -962,6 +962,23 @@ ScoreOption = Annotated[
 ]
 
 
+LatencyOption = Annotated[
+    float,
+    typer.Option(
+        "--latency",
+        help="Seconds from a frame's exposure to its detections reaching the servo "
+        "(transport + the detector's own time).",
+    ),
+]
+CompensationOption = Annotated[
+    bool,
+    typer.Option(
+        "--latency-compensation/--no-latency-compensation",
+        help="The servo triangulates a late frame with the pose of its exposure.",
+    ),
+]
+
+
 @app.command("sim")
 def sim_cmd(
     model: Annotated[
@@ -984,6 +1001,8 @@ def sim_cmd(
     render: Annotated[bool, typer.Option(help="Oracle on rendered frames.")] = False,
     robot: RobotOption = None,
     score: ScoreOption = None,
+    latency: LatencyOption = 0.0,
+    latency_compensation: CompensationOption = True,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ):
     """Run one simulated grasping attempt and print its outcome, time and transitions.
@@ -994,6 +1013,7 @@ def sim_cmd(
     """
     _check_oracle(miss, noise, false_positives, slip)
     _check_range("--score", score, 0, 1)
+    _check_range("--latency", latency, 0)
     _check_out(out, inputs=[_file_named(model), _file_named(robot), _file_named(protocol)])
     import json
 
@@ -1016,6 +1036,8 @@ def sim_cmd(
         "gif" if gif else "mp4",
         robot,
         score,
+        latency,
+        latency_compensation,
     )
     if json_out:
         d = res.to_json()
@@ -1054,6 +1076,8 @@ def bench_cmd(
     render: Annotated[bool, typer.Option(help="Oracle on rendered frames (slower).")] = False,
     robot: RobotOption = None,
     score: ScoreOption = None,
+    latency: LatencyOption = 0.0,
+    latency_compensation: CompensationOption = True,
     json_out: Annotated[bool, typer.Option("--json", help="Print the results as JSON.")] = False,
 ):
     """Run the paper's protocol on the simulator, for visual servoing and the open-loop baseline.
@@ -1067,6 +1091,7 @@ def bench_cmd(
     _check_range("--workers", workers, 1)
     _check_oracle(miss, noise, false_positives, slip)
     _check_range("--score", score, 0, 1)
+    _check_range("--latency", latency, 0)
     _check_out(out, inputs=[_file_named(model), _file_named(robot), _file_named(protocol)])
     import json
 
@@ -1077,7 +1102,7 @@ def bench_cmd(
     if methods is None:
         raise DetservoError(f"--method must be vs, open-loop or both, got {method!r}")
     proto = bm.load_protocol(protocol)
-    cfg = bm.bench_config(miss, noise, false_positives, slip, render)
+    cfg = bm.bench_config(miss, noise, false_positives, slip, render, latency, latency_compensation)
     with make_progress() as prog:
         task_id = prog.add_task(f"bench {proto.name}", total=None)
 
@@ -1087,10 +1112,10 @@ def bench_cmd(
         results = bm.run_bench(
             proto, methods, cfg, model, attempts, workers, seed, progress, robot=robot, score=score
         )
-    detector = bm.detector_info(model, score)
-    paths = bm.write_outputs(out, proto, results, detector) if out is not None else []
+    detector, lat = bm.detector_info(model, score), bm.latency_info(cfg)
+    paths = bm.write_outputs(out, proto, results, detector, lat) if out is not None else []
     if json_out:
-        typer.echo(json.dumps(bm.results_json(proto, results, detector), indent=2))
+        typer.echo(json.dumps(bm.results_json(proto, results, detector, lat), indent=2))
         return
     typer.echo(bm.table_markdown(results))
     if proto.mode == "chain":

@@ -29,17 +29,28 @@ def run_sim(
     video_format: str = "mp4",
     robot: str | None = None,
     score: float | None = None,
+    latency_s: float = 0.0,
+    latency_compensation: bool = True,
 ) -> tuple[SimResult, list[Path]]:
     """Run one attempt from start pose ``start`` of ``protocol``; write into ``out``:
     ``sim.json`` (:meth:`~detservo.sim.simulation.SimResult.to_json`, with the per-cycle
     trace), ``trajectory.png``, ``errors.png``, ``states.png`` (with matplotlib) and with
-    ``video`` ``camera.mp4`` (or ``.gif``)."""
+    ``video`` ``camera.mp4`` (or ``.gif``). ``latency_s``: exposure to detections reaching
+    the servo (:class:`~detservo.sim.simulation.SimConfig`)."""
     proto = load_protocol(protocol)
     if not 0 <= start < len(proto.starts):
         raise DetservoError(f"--start must be 0..{len(proto.starts) - 1}, got {start}")
     if video_format not in ("mp4", "gif"):
         raise DetservoError(f"video format must be mp4 or gif, got {video_format!r}")
-    cfg = bench_config(miss, noise_px, false_positives, slip, render=render or video)
+    cfg = bench_config(
+        miss,
+        noise_px,
+        false_positives,
+        slip,
+        render=render or video,
+        latency_s=latency_s,
+        latency_compensation=latency_compensation,
+    )
     sink = None
     if video:
         if out is None:

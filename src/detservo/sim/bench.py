@@ -273,11 +273,14 @@ def summarize(rows: list[dict]) -> dict:
 
 
 def results_json(
-    proto: Protocol, results: dict[str, list[dict]], detector: dict | None = None
+    proto: Protocol,
+    results: dict[str, list[dict]],
+    detector: dict | None = None,
+    latency: dict | None = None,
 ) -> dict:
     """The bench JSON, ``{"protocol", "methods": {method: {"attempts", "successes",
     "mean_time_s", "median_time_s"}}}``, plus the per-kind breakdown and, when given, the
-    detector (:func:`detector_info`)."""
+    detector (:func:`detector_info`) and the latency (:func:`latency_info`)."""
     methods = {}
     for m, rows in results.items():
         s = summarize(rows)
@@ -285,6 +288,8 @@ def results_json(
     out = {"protocol": proto.name, "methods": methods}
     if detector is not None:
         out["detector"] = detector
+    if latency is not None:
+        out["latency"] = latency
     return out
 
 
@@ -308,7 +313,11 @@ def table_markdown(results: dict[str, list[dict]]) -> str:
 
 
 def write_outputs(
-    out: Path, proto: Protocol, results: dict[str, list[dict]], detector: dict | None = None
+    out: Path,
+    proto: Protocol,
+    results: dict[str, list[dict]],
+    detector: dict | None = None,
+    latency: dict | None = None,
 ) -> list[Path]:
     """``attempts.csv`` (a row per attempt and method), ``results.json``, ``results.md``
     and, with matplotlib installed and both methods run, ``figure5.png``."""
@@ -320,7 +329,7 @@ def write_outputs(
         w = csv.DictWriter(fh, fieldnames=list(rows[0].keys()))
         w.writeheader()
         w.writerows(rows)
-    data = results_json(proto, results, detector)
+    data = results_json(proto, results, detector, latency)
     with atomic_file(paths[1]) as tmp:
         tmp.write_text(json.dumps(data, indent=2), encoding="utf-8")
     with atomic_file(paths[2]) as tmp:
@@ -334,7 +343,15 @@ def write_outputs(
     return paths
 
 
-def bench_config(miss=0.0, noise_px=0.0, false_positives=0.0, slip=0.0, render=False) -> SimConfig:
+def bench_config(
+    miss=0.0,
+    noise_px=0.0,
+    false_positives=0.0,
+    slip=0.0,
+    render=False,
+    latency_s=0.0,
+    latency_compensation=True,
+) -> SimConfig:
     from detservo.sim.oracle import OracleConfig
 
     return replace(
@@ -342,4 +359,11 @@ def bench_config(miss=0.0, noise_px=0.0, false_positives=0.0, slip=0.0, render=F
         slip=slip,
         render=render,
         oracle=OracleConfig(noise_px=noise_px, miss=miss, false_positives=false_positives),
+        latency_s=latency_s,
+        latency_compensation=latency_compensation,
     )
+
+
+def latency_info(cfg: SimConfig) -> dict:
+    """The camera latency the attempts ran with, for results.json."""
+    return {"seconds": cfg.latency_s, "compensation": cfg.latency_compensation}

@@ -10,9 +10,15 @@ What is simulated (all seeded, one generator per part derived from the attempt s
 - **Gripper**: :class:`~detservo.servo.controllers.GripperAxes`, the three stepper axes
   at step resolution, travel-limited; targets are sent when the servo says so.
 - **Camera**: on the gripper carriage (:func:`~detservo.servo.kinematics.T_odom_camera`
-  at the *true* pose). The servo runs every ``control_period_s`` (0.066 s, every second
-  frame of the 30 Hz stream) on the newest frame, captured at the cycle time, with the
-  odometry of that instant; frames the servo would drop are not rendered.
+  at the *true* pose). The servo runs every ``control_period_s`` (``dt`` = 0.066 s,
+  every second frame of the 30 Hz stream) on the newest frame that has reached it, with
+  the odometry of the cycle's instant; frames the servo would drop are not rendered.
+- **Latency** ``L`` (``latency_s``: transport plus the detector's own time): a frame
+  exposed at ``t_e`` reaches the servo at ``t_e + L``, and the base and the gripper move
+  on meanwhile. Frames are exposed once per cycle, ``phase = m dt - L`` after a cycle
+  starts (``m = ceil(L / dt)``), so that each arrives at a cycle time, ``m`` cycles
+  later; the servo gets it with ``frame_time=t_e``. The first ``m`` cycles have no
+  frame (no detections). ``L`` = 0 exposes each frame at its own cycle time.
 - **Detector**: ``oracle`` (:class:`~detservo.sim.oracle.OracleDetector`, analytic or
   on the rendered frame) or any ``rgb -> detections`` callable (the exported model).
 
@@ -40,6 +46,7 @@ gripper, true frame; machine coordinates ``(x_m, y_m)``):
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -104,6 +111,12 @@ class SimConfig:
     oracle: OracleConfig = field(default_factory=OracleConfig)
     render: bool = False  # oracle on rendered frames (and frames for video)
     rules: GraspRules = field(default_factory=GraspRules)
+    latency_s: float = 0.0  # s, frame exposure to its detections reaching the servo
+    latency_compensation: bool = True  # the servo triangulates with the exposure's pose
+
+    def __post_init__(self):
+        if not (math.isfinite(self.latency_s) and self.latency_s >= 0):
+            raise DetservoError(f"latency must be >= 0 s, got {self.latency_s}")
 
 
 @dataclass
@@ -239,7 +252,13 @@ class Simulation:
         if method == "vs":
             # an exported model's card names its classes and sizes; the oracle's are the scene's
             classes = getattr(self.model, "classes", None) or RCLL_CLASSES
-            self.controller = VisualServo(self.robot, classes=classes, detector=self.model)
+            self.controller = VisualServo(
+                self.robot,
+                classes=classes,
+                detector=self.model,
+                latency_compensation=self.cfg.latency_compensation,
+                pose_history_s=max(1.0, 2.0 * self.cfg.latency_s),
+            )
         elif method == "open-loop":
             from detservo.sim.openloop import OpenLoopGrasp, load_baseline
 
@@ -423,6 +442,52 @@ class Simulation:
         return np.array(e), ge
 
     # ------------------------------------------------------------------ the loop
+    @staticmethod
+    def exposure_phase(latency: float, dt: float) -> float:
+        """When a frame is exposed within a cycle (s after its start): ``m dt - L`` with
+        ``m = ceil(L / dt)``, so that it reaches the servo at a cycle time (module doc);
+        0 when ``L`` is a whole number of cycles (to 1e-9 s)."""
+        m = math.ceil(latency / dt - 1e-9)
+        phase = m * dt - latency
+        return 0.0 if phase < 1e-9 or dt - phase < 1e-9 else phase
+
+    @staticmethod
+    def _arrived(frames: deque, t: float, latency: float):
+        """The newest frame that has reached the servo by ``t``, ``(t_exposed, dets,
+        rgb)``, dropping the older ones as the servo does; ``(None, [], None)`` if none."""
+        got = (None, [], None)
+        while frames and frames[0][0] + latency <= t + 1e-9:
+            got = frames.popleft()
+        return got
+
+    def _move(self, out, nav_run, nav_t0: float, t1: float, duration: float) -> str | None:
+        """Move the world on by ``duration`` s to time ``t1`` under the cycle's command:
+        the navigation stand-in's run (``out.nav_goal``) or the base velocity, the gripper
+        axes, a held workpiece. Returns the navigation status at ``t1`` (None: no run)."""
+        status = None
+        if out.nav_goal is not None:
+            o = np.array(self.base.odometry)
+            step = np.array(nav_run.pose_at(t1 - nav_t0)) - o
+            status = nav_run.status_at(t1 - nav_t0)
+            step[2] = wrap_angle(step[2])
+            tp = np.array(self.base.pose) + step
+            no = o + step
+            tp[2], no[2] = wrap_angle(tp[2]), wrap_angle(no[2])
+            self.base.set_pose(tp, odom=no)
+            self.base.v[:] = 0.0
+            self.base.command((0.0, 0.0, 0.0))
+        else:
+            self.base.command(out.base_velocity)
+            self.base.advance(duration)
+        self.grip.advance(t1)
+        if self.holding and self.wp is not None and self.render_frames:
+            p = self.ee_world()
+            T = planar_pose(
+                p[0], p[1], self.base.pose[2], z=p[2] + self.cfg.rules.held_bottom_above_p
+            )
+            self.world.move(self.wp.instance, T)
+        return status
+
     def run(self) -> SimResult:
         robot, cfg = self.robot, self.cfg
         dt = robot.base.control_period_s
@@ -438,11 +503,16 @@ class Simulation:
         out = None
         # the open-loop baseline never looks at the camera: no frame unless a video wants it
         sees = self.method == "vs" or self.frame_sink is not None
+        latency = cfg.latency_s
+        phase = self.exposure_phase(latency, dt)
+        frames: deque = deque()  # (exposure time, detections, rgb) on their way to the servo
         while t <= cfg.t_max + 1e-9:
-            dets, rgb = self.detect() if sees else ([], None)
+            if sees and phase == 0.0:
+                frames.append((t, *self.detect()))
+            frame_t, dets, rgb = self._arrived(frames, t, latency)
             odom, g = self.base.odometry, self.grip.position
             if self.method == "vs":
-                out = ctrl.step(t, odom, g, detections=dets, nav_status=status)
+                out = ctrl.step(t, odom, g, detections=dets, nav_status=status, frame_time=frame_t)
             else:
                 out = ctrl.step(t, odom, g, sensors=self, nav_status=status)
             be, ge = self.true_errors(support)
@@ -496,34 +566,22 @@ class Simulation:
             if out.gripper_send and out.gripper_target is not None:
                 self.grip.set_target(out.gripper_target, t)
             if out.nav_goal is not None:
-                o = np.array(self.base.odometry)
                 if nav_run is None or nav_goal != out.nav_goal:
                     nav_run, nav_t0, nav_goal = (
-                        self.nav.plan(tuple(o), out.nav_goal),
+                        self.nav.plan(self.base.odometry, out.nav_goal),
                         t,
                         out.nav_goal,
                     )
-                step = np.array(nav_run.pose_at(t + dt - nav_t0)) - o
-                status = nav_run.status_at(t + dt - nav_t0)
-                step[2] = wrap_angle(step[2])
-                tp = np.array(self.base.pose) + step
-                no = o + step
-                tp[2], no[2] = wrap_angle(tp[2]), wrap_angle(no[2])
-                self.base.set_pose(tp, odom=no)
-                self.base.v[:] = 0.0
-                self.base.command((0.0, 0.0, 0.0))
             else:
                 nav_run, status = None, "active"
-                self.base.command(out.base_velocity)
-                self.base.advance(dt)
+            if phase == 0.0:
+                status = self._move(out, nav_run, nav_t0, t + dt, dt) or status
+            else:  # the next frame is exposed part way through this cycle
+                self._move(out, nav_run, nav_t0, t + phase, phase)
+                if sees:
+                    frames.append((t + phase, *self.detect()))
+                status = self._move(out, nav_run, nav_t0, t + dt, dt - phase) or status
             t += dt
-            self.grip.advance(t)
-            if self.holding and self.wp is not None and self.render_frames:
-                p = self.ee_world()
-                T = planar_pose(
-                    p[0], p[1], self.base.pose[2], z=p[2] + cfg.rules.held_bottom_above_p
-                )
-                self.world.move(self.wp.instance, T)
         transitions = [tr.to_json() for tr in ctrl.transitions]
         return SimResult(
             success=ok,
