@@ -2,6 +2,7 @@
 
 - :class:`VisualServo` (:mod:`.api`): the robot-facing object, one ``step`` per cycle.
 - :mod:`.tracking`: triangulate detections and filter them in the odometry frame.
+- :mod:`.pose_history`: the recent poses a late frame is triangulated with (latency).
 - :mod:`.targets`: tasks, machine support points, base / gripper / search poses.
 - :mod:`.controllers`: the base P law and the gripper's stepper ramp.
 - :mod:`.sequencing`: the task state machine (Search ... Done / Failed).
