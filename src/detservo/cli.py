@@ -154,7 +154,7 @@ def data_import(
 
     Example: `detservo data import build/darknet/x64/data/obj.data --format darknet --out datasets/mine`
     """
-    _check_out(out, "new", [*src, images])
+    _check_out(out, "new")  # the writer itself refuses an output over its inputs
     _check_out(json_report, "file", [*src, images])
     from detservo.datasets.importer import import_dataset
     from detservo.datasets.report import DatasetInvalid
@@ -189,7 +189,7 @@ def data_export(
 
     Example: `detservo data export datasets/mine --format yolo --out /tmp/mine-yolo`
     """
-    _check_out(out, "new", [dataset])
+    _check_out(out, "new")  # the writer itself refuses an output over its inputs
     from detservo.datasets.exporter import export_dataset
 
     export_dataset(dataset, format, out, overwrite=overwrite)
@@ -290,7 +290,7 @@ def data_merge(
 
     Example: `detservo data merge datasets/rcll-synth datasets/rcll-synth-level --out datasets/rcll-synth-pool`
     """
-    _check_out(out, "new", datasets)
+    _check_out(out, "new")  # the writer itself refuses an output over its inputs
     from detservo.datasets.merge import merge_datasets
 
     counts = merge_datasets(datasets, out, name=name, overwrite=overwrite)
@@ -408,7 +408,7 @@ def data_augment(
     Example: `detservo data augment datasets/mine --recipe training/augment-paper.yaml --copies 4 --out datasets/mine-aug`
     """
     _check_range("--copies", copies, 1)
-    _check_out(out, "new", [dataset, recipe])
+    _check_out(out, "new")  # the writer itself refuses an output over its inputs
     from detservo.augment.offline import augment_dataset
 
     counts = augment_dataset(dataset, recipe, out, copies=copies, seed=seed, overwrite=overwrite)
@@ -441,7 +441,7 @@ def data_synth(
     """
     _check_range("--n", n, 1)
     _check_range("--workers", workers, 1)
-    _check_out(out, "new", [config])
+    _check_out(out, "new")  # the writer itself refuses an output over its inputs
     from detservo.datasets.synth import synthesize
 
     summary = synthesize(
@@ -486,7 +486,7 @@ def data_servo_frames(
     """
     _check_range("--n", n, 1)
     _check_range("--every", every, 1)
-    _check_out(out, "new", protocol or [])
+    _check_out(out, "new")  # the writer itself refuses an output over its inputs
     from detservo.sim.frames import record_servo_frames
 
     protocols = protocol or ["paper-100", "grasping-challenge"]
@@ -919,7 +919,7 @@ def predict_cmd(
     """
     _check_range("--score", score, 0, 1)
     _check_range("--threads", threads, 1)
-    _check_out(out, "new", [model, *sources])
+    _check_out(out, "new")  # the writer itself refuses an output over its inputs
     from detservo.export.predict import predict_sources
 
     summary = predict_sources(
