@@ -31,12 +31,15 @@ def to_target(boxes: np.ndarray, labels: np.ndarray) -> dict[str, torch.Tensor]:
     }
 
 
-def pass_seed(seed: int, epoch: int, kind: int, index: int | None = None) -> int:
+def pass_seed(
+    seed: int, epoch: int, kind: int, index: int | None = None, part: int | None = None
+) -> int:
     """A 63-bit seed mixed from the run's ``seed``, the ``epoch``, the ``kind`` of pass over
     the data (:data:`TRAINING_PASS`, :data:`BATCHNORM_PASS`) and, for one image's
-    augmentation, its ``index`` (``numpy.random.SeedSequence``: distinct inputs give
-    independent streams)."""
+    augmentation, its ``index`` (and ``part``: the frames of a mosaic)
+    (``numpy.random.SeedSequence``: distinct inputs give independent streams)."""
     entropy = [seed, epoch, kind] + ([] if index is None else [index])
+    entropy += [] if part is None else [part]
     return int(np.random.SeedSequence(entropy).generate_state(2, np.uint64)[0] >> np.uint64(1))
 
 
@@ -54,9 +57,22 @@ class DetectionDataset(torch.utils.data.Dataset):
     loader's worker processes get them with their copy of the dataset, at each new
     iterator): what an image becomes depends on neither the worker that reads it nor on
     what the process drew before, so a resumed run replays an epoch exactly.
+
+    With ``mosaic`` (its probability ``p``), a training pass of an epoch before the last
+    ``off_epochs`` of ``epochs`` makes image ``i`` a mosaic (:mod:`detservo.augment.mosaic`)
+    of itself and three images drawn from the split, each augmented from its own stream.
+    Batches that re-estimate BatchNorm see no mosaic: they measure the statistics of the
+    frames the model will run on.
     """
 
-    def __init__(self, split: Split, augment: str | Path | None = None, seed: int = 0):
+    def __init__(
+        self,
+        split: Split,
+        augment: str | Path | None = None,
+        seed: int = 0,
+        mosaic=None,
+        epochs: int = 1,
+    ):
         self.split = split
         self.source = split
         if augment is not None:
@@ -64,6 +80,7 @@ class DetectionDataset(torch.utils.data.Dataset):
 
             self.source = AugmentedSplit(split, augment, seed=seed)
         self.seed = seed
+        self.mosaic, self.epochs = mosaic, epochs
         self.epoch, self.kind = 0, TRAINING_PASS
 
     def set_pass(self, epoch: int, kind: int) -> None:
@@ -73,17 +90,35 @@ class DetectionDataset(torch.utils.data.Dataset):
     def __len__(self) -> int:
         return len(self.split)
 
-    def __getitem__(self, index: int):
+    def _sample(self, index: int, part: int | None = None):
         if self.source is self.split:
-            sample = self.split.sample(index)
-        else:
-            self.source.reseed(pass_seed(self.seed, self.epoch, self.kind, index))
-            sample = self.source[index]
+            return self.split.sample(index)
+        self.source.reseed(pass_seed(self.seed, self.epoch, self.kind, index, part))
+        return self.source[index]
+
+    def _mosaic_now(self) -> bool:
         return (
-            to_tensor(sample.image),
-            to_target(sample.boxes, sample.labels),
-            int(sample.record["id"]),
+            self.mosaic is not None
+            and self.kind == TRAINING_PASS
+            and self.epoch < self.epochs - self.mosaic.off_epochs
         )
+
+    def __getitem__(self, index: int):
+        sample = self._sample(index)
+        image, boxes, labels = sample.image, sample.boxes, sample.labels
+        if self._mosaic_now():
+            from detservo.augment.mosaic import Tile, mosaic
+
+            rng = np.random.default_rng(pass_seed(self.seed, self.epoch, self.kind, index, 4))
+            if rng.random() < self.mosaic.p:
+                others = rng.integers(0, len(self), 3)
+                tiles = [Tile(image, boxes, labels)] + [
+                    Tile(s.image, s.boxes, s.labels)
+                    for s in (self._sample(int(j), q) for q, j in enumerate(others))
+                ]
+                made = mosaic(tiles, rng, self.mosaic.min_visibility)
+                image, boxes, labels = made.image, made.boxes, made.labels
+        return (to_tensor(image), to_target(boxes, labels), int(sample.record["id"]))
 
 
 def collate(batch):

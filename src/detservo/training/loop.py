@@ -321,7 +321,9 @@ class Trainer:
 
     def _make_loader(self):
         recipe, ctx = self.recipe, self.ctx
-        train_data = DetectionDataset(self.train_split, recipe.augment, seed=recipe.seed)
+        train_data = DetectionDataset(
+            self.train_split, recipe.augment, recipe.seed, recipe.mosaic, recipe.epochs
+        )
         sampler = None
         if ctx.distributed:
             sampler = torch.utils.data.DistributedSampler(

@@ -127,6 +127,24 @@ class EmaConfig:
 
 
 @dataclass(frozen=True)
+class MosaicConfig:
+    """Mosaic in the online augmentation (:mod:`detservo.augment.mosaic`): the probability
+    ``p`` that a training image becomes a mosaic of four, off for the last ``off_epochs``
+    epochs; ``min_visibility``: the fraction of a box the seam must leave for it to stay."""
+
+    p: float = 0.5
+    off_epochs: int = 1
+    min_visibility: float = 0.3
+
+    def __post_init__(self):
+        if not 0 <= self.p <= 1:
+            raise ValueError(f"mosaic p must be in [0, 1], got {self.p}")
+        if not 0 < self.min_visibility <= 1:
+            raise ValueError(f"mosaic min_visibility must be in (0, 1], got {self.min_visibility}")
+        _in_range("mosaic off_epochs", self.off_epochs, 0, RANGES["epochs"][1])
+
+
+@dataclass(frozen=True)
 class TrainRecipe:
     """Everything one training run needs besides the data (see training/README.md)."""
 
@@ -150,6 +168,7 @@ class TrainRecipe:
     optimizer: OptimizerConfig = field(default_factory=OptimizerConfig)
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
     augment: str | None = None  # an augmentation recipe (training/augment-*.yaml) or none
+    mosaic: MosaicConfig | None = None  # four frames into one, after the augmentation
     patience: int = 10  # validations without a better val mAP@0.5 before stopping
     val_every: int = 1  # validate every N epochs (and after the last)
     bn_batches: int = (

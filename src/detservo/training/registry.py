@@ -26,12 +26,13 @@ from torchvision.models.detection.anchor_utils import DefaultBoxGenerator
 from torchvision.models.detection.transform import GeneralizedRCNNTransform
 
 from detservo.errors import DetservoError
-from detservo.training import fcos_mobilenet
+from detservo.training import dfl_detector, fcos_mobilenet
 from detservo.training.box_loss import with_iou_loss
 
 OWN_BUILDERS = {
     fcos_mobilenet.NAME: fcos_mobilenet.fcos_mobilenet_v3_large_fpn,
     fcos_mobilenet.LITE_NAME: fcos_mobilenet.fcoslite_mobilenet_v3_large_fpn,
+    dfl_detector.NAME: dfl_detector.dfl_mobilenet_v3_large_pan,
 }
 """Detectors torchvision has the parts of but no builder for (name -> builder)."""
 
