@@ -526,8 +526,8 @@ def train_cmd(
         str | None,
         typer.Option(
             help="coco | none | a checkpoint (.pt) | an fp32 export (.onnx, card beside it) "
-            "of an ssd-raw or torchvision-full graph: SSDlite exports and FCOS "
-            "(torchvision-full) exports, not INT8 ones (overrides the recipe)."
+            "of an ssd-raw, points-raw or torchvision-full graph: SSDlite (ssd-raw) and FCOS "
+            "(points-raw, or torchvision-full) exports, not INT8 ones (overrides the recipe)."
         ),
     ] = None,
     train: Annotated[

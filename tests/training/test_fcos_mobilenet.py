@@ -101,7 +101,7 @@ def test_the_lite_towers_are_separable_and_the_rest_is_the_same():
 @pytest.mark.slow
 def test_it_trains_from_an_ssdlite_export_and_exports_with_parity(exported, toy_ds, tiny, tmp_path):
     """init_weights hands the export's whole backbone over; a training step runs; the
-    export (torchvision's whole graph) matches torch on the sample frames."""
+    export (the points-raw graph) matches torch on the sample frames."""
     from detservo.export.onnx_export import export_checkpoint
 
     path, _ = exported
@@ -113,7 +113,7 @@ def test_it_trains_from_an_ssdlite_export_and_exports_with_parity(exported, toy_
     start = json.loads((run / "train_log.jsonl").read_text().splitlines()[0])
     assert f"{SSD} backbone copied" in start["weights"]
     card = export_checkpoint(run / "weights" / "last.pt", tmp_path / "fcos.onnx")
-    assert card["graph"] == "torchvision-full" and card["model_name"] == NAME
+    assert card["graph"] == "points-raw" and card["model_name"] == NAME
     assert card["parity"]["max_box_diff_px"] < 0.01
     # training on from the export: the whole model rebuilt, its BatchNorm unfolded, and the
     # rebuilt network computes what the checkpoint's did (heads shared by the levels, GroupNorm)

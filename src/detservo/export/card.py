@@ -4,7 +4,7 @@ numpy / onnx-free: the robot side reads cards through this module. The card says
 everything the robot needs to run the model and use its boxes:
 
 - ``onnx``: the file name next to the card and its ``sha256``;
-- ``graph``: ``ssd-raw`` or ``torchvision-full`` (see :mod:`detservo.export.graph`);
+- ``graph``: ``ssd-raw``, ``points-raw`` or ``torchvision-full`` (see :mod:`detservo.export.graph`);
 - ``input``: fixed ``width`` x ``height``, ``layout``, ``dtype``, ``colour`` (RGB),
   ``scale`` (pixel value x scale -> [0, 1]), ``resize`` (how a frame is brought to the
   input size), ``mean`` / ``std`` (applied inside the graph), ``normalisation_in_graph``;
@@ -12,7 +12,8 @@ everything the robot needs to run the model and use its boxes:
 - ``postprocess``: ``score_threshold`` (robot default), ``nms_iou``, ``topk_candidates``,
   ``max_detections`` (per image), for an R-CNN ``rpn_proposals`` (per image, fixed in
   the graph), for an SSD ``box_voting_iou`` (null: off; see
-  :func:`detservo.export.runtime.box_voting`);
+  :func:`detservo.export.runtime.box_voting`), for a ``points-raw`` graph
+  ``level_points`` (the points of each pyramid level, in the graph's output order);
 - ``eval``: the evaluation figures once measured (else null); ``speed``: the
   export-time speed comparison; ``provenance``: checkpoint, recipe, data hash;
 - ``calibration`` (optional, written by ``detservo calibrate``): per class name the
@@ -59,8 +60,8 @@ from detservo.errors import DetservoError
 from detservo.export.layout import check_layout
 
 CARD_FORMAT = "detservo-card/1"
-GRAPHS = ("ssd-raw", "torchvision-full")
-LAYOUTS = {"ssd-raw": "NCHW", "torchvision-full": "CHW"}
+GRAPHS = ("ssd-raw", "points-raw", "torchvision-full")
+LAYOUTS = {"ssd-raw": "NCHW", "points-raw": "NCHW", "torchvision-full": "CHW"}
 RESIZE = "stretch to width x height, bilinear, half-pixel centres"
 REQUIRED = ("format", "onnx", "sha256", "graph", "input", "classes", "postprocess")
 INPUT_FIELDS = (
@@ -82,8 +83,9 @@ POSTPROCESS_FIELDS = (
     "max_detections",
     "rpn_proposals",
     "box_voting_iou",
+    "level_points",
 )
-SEALED_LATER = ("box_voting_iou",)
+SEALED_LATER = ("box_voting_iou", "level_points")
 """Postprocess fields added to the seal after the first exports; absent from an older
 seal, each reads as null (off)."""
 WIDTH_RATIO_RANGE = (0.8, 1.25)
@@ -251,6 +253,28 @@ def validate_robot_fields(card: dict[str, Any], where: str | Path) -> None:
             _integer(post, f"postprocess.{key}", key, where, " (or null)")
     if post.get("box_voting_iou") is not None:
         _number(post, "postprocess.box_voting_iou", "box_voting_iou", where, 0.0, high=1.0)
+    _level_points(post, graph, where)
+
+
+def _level_points(post: dict, graph: str, where) -> None:
+    """``postprocess.level_points``: a points-raw graph's points per level, a non-empty
+    list of integers >= 1; null or absent for the other graphs."""
+    value = post.get("level_points")
+    if graph != "points-raw":
+        if value is not None:
+            _bad("postprocess.level_points", f"null for graph {graph}", value, where)
+        return
+    if not (
+        isinstance(value, list)
+        and value
+        and all(isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in value)
+    ):
+        _bad(
+            "postprocess.level_points",
+            "a non-empty list of integers >= 1 (the points per level) for graph points-raw",
+            post.get("level_points", _MISSING),
+            where,
+        )
 
 
 def robot_fields(card: dict[str, Any]) -> dict[str, Any]:

@@ -5,14 +5,16 @@ session says of it (``session.get_inputs()`` / ``get_outputs()``: each tensor's 
 ``shape`` (an int where the size is fixed, a name or None where it is not) and element
 ``type``, e.g. ``tensor(float)``).
 
-With H x W the card's input size and C its number of classes (what the tensors hold:
-:mod:`detservo.export.graph`):
+With H x W the card's input size, C its number of classes and P the sum of its
+``postprocess.level_points`` (what the tensors hold: :mod:`detservo.export.graph`):
 
 =================  ===========================  ========================================
 graph              input                        outputs, in this order
 =================  ===========================  ========================================
 ssd-raw            images float32 [1, 3, H, W]  boxes float32 [anchors, 4],
                                                 scores float32 [anchors, C]
+points-raw         images float32 [1, 3, H, W]  boxes float32 [P, 4],
+                                                scores float32 [P, C]
 torchvision-full   images float32 [3, H, W]     boxes float32 [detections, 4],
                                                 labels int64 [detections],
                                                 scores float32 [detections]
@@ -20,7 +22,8 @@ torchvision-full   images float32 [3, H, W]     boxes float32 [detections, 4],
 
 INT8 exports (QDQ) keep their float graph's inputs and outputs. The input's sizes must
 all be fixed and equal these; an output's size is compared where the graph fixes it
-(``anchors`` is fixed in an SSD graph, ``detections`` varies per frame), and a size
+(``anchors`` is fixed in an SSD graph, P in a points-raw graph, whose card gives it,
+``detections`` varies per frame), and a size
 named alike (``anchors``, ``detections``) must be the same in every output that has it.
 A graph that differs in the number, order or names of its tensors, an element type, a
 rank or a size is refused in one line: its outputs would otherwise be read as
@@ -39,7 +42,7 @@ from detservo.errors import DetservoError
 @dataclass(frozen=True)
 class TensorSpec:
     """A tensor of a graph kind: name, element type, and per dimension a fixed size
-    (int), a size the card gives (``"H"``, ``"W"``, ``"C"``) or a size shared between
+    (int), a size the card gives (``"H"``, ``"W"``, ``"C"``, ``"P"``) or a size shared between
     tensors (any other name)."""
 
     name: str
@@ -54,6 +57,13 @@ GRAPH_LAYOUTS: dict[str, tuple[tuple[TensorSpec, ...], tuple[TensorSpec, ...]]] 
         (
             TensorSpec("boxes", "float32", ("anchors", 4)),
             TensorSpec("scores", "float32", ("anchors", "C")),
+        ),
+    ),
+    "points-raw": (
+        (TensorSpec(_IMAGE, "float32", (1, 3, "H", "W")),),
+        (
+            TensorSpec("boxes", "float32", ("P", 4)),
+            TensorSpec("scores", "float32", ("P", "C")),
         ),
     ),
     "torchvision-full": (
@@ -94,6 +104,9 @@ def check_layout(
         "W": card["input"]["width"],
         "C": len(card["classes"]),
     }
+    levels = card["postprocess"].get("level_points")
+    if graph == "points-raw" and levels:
+        given["P"] = sum(levels)
     layout = f"the card's {graph} layout"
     _check_names("input", spec_in, inputs, layout, where)
     _check_names("output", spec_out, outputs, layout, where)

@@ -1,7 +1,9 @@
 """``detservo export``: checkpoint -> ONNX (opset 17, fixed input) + card, parity-checked.
 
 Steps: load the checkpoint; trace the graph (:mod:`detservo.export.graph`: ``ssd-raw``
-for SSD / SSDlite, ``torchvision-full`` otherwise) at the fixed input size; write the
+for SSD / SSDlite, ``points-raw`` for anchor-free detectors (FCOS, a model with
+``points_outputs``), ``torchvision-full`` otherwise: the kind follows from the model,
+:func:`graph_kind_of`) at the fixed input size; write the
 contract metadata into the ONNX file (with the card's robot fields, see
 :mod:`detservo.export.card`); run the ONNX model through the robot-side runtime and the
 torch model on the sample frames and compare (:mod:`detservo.export.parity`; a mismatch
@@ -45,11 +47,23 @@ GRAPH_CHOICE = {
         "inferences/s (equal within noise, shared CPU at load 5.7); chosen because the score "
         "threshold stays a runtime choice and parity can be checked anchor by anchor"
     ),
+    "points-raw": (
+        "network + per-point box decoding in ONNX, per-level score floor and top-k, "
+        "per-class NMS (OpenCV) and the cap on the robot side, as torchvision's FCOS does "
+        "them; against torchvision's full graph with NMS inside, the accurate tier (FCOS, "
+        "640 x 480) measured interleaved at 2 threads on 10 renders x 20 rounds: 6.05 vs "
+        "5.20 inferences/s end to end, 7.39 vs 6.44 graph alone (shared CPU at load 3.3-5.0, "
+        "about a third of its quiet speed); onnxruntime's profile at 1 thread: 89 vs 109 ms, "
+        "the difference the graph's NMS and top-k; chosen for that speed, and because the "
+        "score threshold stays a runtime choice and parity can be checked point by point"
+    ),
     "torchvision-full": (
         "torchvision's whole graph with NMS inside: R-CNN's RPN and RoI stages cannot run "
         "outside it in numpy at a reasonable cost"
     ),
 }
+RAW_GRAPHS = ("ssd-raw", "points-raw")
+"""Graph kinds whose postprocessing runs in numpy on the robot side (raw outputs)."""
 ROBOT_SCORE_THRESHOLD = 0.25
 PARITY_FLOOR = 0.01
 
@@ -80,6 +94,25 @@ def list_images(source: str | Path, limit: int | None = None):
         raise DetservoError("no images found", where=source)
     for p in paths[:limit]:
         yield p, read_rgb(p)
+
+
+def graph_kind_of(model) -> str:
+    """The graph kind a model exports as: ``ssd-raw`` (SSD), ``points-raw`` (anchor-free,
+    :func:`~detservo.export.graph.is_points`), else ``torchvision-full``."""
+    from detservo.export.graph import is_points, is_ssd
+
+    if is_ssd(model):
+        return "ssd-raw"
+    return "points-raw" if is_points(model) else "torchvision-full"
+
+
+def raw_graph(model, graph_kind: str, width: int, height: int):
+    """The eval-mode torch module of a raw graph kind (:data:`RAW_GRAPHS`) at the input
+    ``width`` x ``height``."""
+    from detservo.export.graph import PointsRawGraph, SSDRawGraph
+
+    graph = SSDRawGraph if graph_kind == "ssd-raw" else PointsRawGraph
+    return graph(model, height, width).eval()
 
 
 def graph_input_size(model, ck: dict[str, Any], frames: list[np.ndarray]) -> tuple[int, int]:
@@ -126,9 +159,11 @@ def build_card(
     sizes: str | Path | None = None,
     box_voting_iou: float | None = None,
     score_threshold: float | None = None,
+    level_points: list[int] | None = None,
 ) -> dict[str, Any]:
     """The handoff card; class sizes from the checkpoint's dataset spec, or from the
     ``dataset.yaml`` ``sizes`` when given (sizes measured after training);
+    ``level_points`` (``points-raw``): the graph's points per pyramid level;
     ``box_voting_iou`` (SSD only) turns on box voting in the postprocessing;
     ``score_threshold`` is the robot's default score floor (None: ``ROBOT_SCORE_THRESHOLD``)."""
     from detservo.training.registry import inference_proposals
@@ -154,7 +189,7 @@ def build_card(
         "input": {
             "width": width,
             "height": height,
-            "layout": "NCHW" if graph_kind == "ssd-raw" else "CHW",
+            "layout": "NCHW" if graph_kind in RAW_GRAPHS else "CHW",
             "dtype": "float32",
             "colour": "RGB",
             "scale": 1 / 255,
@@ -173,8 +208,9 @@ def build_card(
             "max_detections": int(recipe.get("max_detections", 100)),
             "rpn_proposals": inference_proposals(model),
             "box_voting_iou": box_voting_iou,
+            "level_points": level_points,
             "where": "numpy (detservo.export.runtime)"
-            if graph_kind == "ssd-raw"
+            if graph_kind in RAW_GRAPHS
             else "in the graph",
         },
         "eval": None,
@@ -197,10 +233,10 @@ def build_card(
 def trace_to_onnx(model, graph_kind: str, width: int, height: int, path: Path) -> None:
     import torch
 
-    from detservo.export.graph import FullGraph, SSDRawGraph
+    from detservo.export.graph import FullGraph
 
-    if graph_kind == "ssd-raw":
-        module = SSDRawGraph(model, height, width).eval()
+    if graph_kind in RAW_GRAPHS:
+        module = raw_graph(model, graph_kind, width, height)
         example = torch.rand(1, 3, height, width, generator=torch.Generator().manual_seed(0))
         outputs = ["boxes", "scores"]
     else:
@@ -218,6 +254,25 @@ def trace_to_onnx(model, graph_kind: str, width: int, height: int, path: Path) -
             input_names=["images"],
             output_names=outputs,
         )
+        if graph_kind == "points-raw":
+            fix_output_shapes(path, [tuple(t.shape) for t in module(example)])
+
+
+def fix_output_shapes(path: Path, shapes: list[tuple[int, ...]]) -> None:
+    """Write the fixed ``shapes`` of a fixed-size graph's outputs into the ONNX file at
+    ``path`` (where the tracer's shape inference left them unnamed-symbolic), so that the
+    layout check holds the point count to the card's."""
+    import onnx
+
+    m = onnx.load(str(path))
+    for output, shape in zip(m.graph.output, shapes, strict=True):
+        dims = output.type.tensor_type.shape.dim
+        if len(dims) != len(shape):
+            raise DetservoError(f"output {output.name} has rank {len(dims)}, not {len(shape)}")
+        for dim, size in zip(dims, shape, strict=True):
+            dim.ClearField("dim_param")
+            dim.dim_value = int(size)
+    onnx.save(m, str(path))
 
 
 def add_metadata(path: Path, metadata: dict[str, str]) -> None:
@@ -241,7 +296,8 @@ def check_parity(model, onnx_path: Path, card: dict, frames: list[np.ndarray]):
 
 def parity_with(model, runtime, frames: list[np.ndarray]):
     """Torch ``model`` against the loaded ONNX model ``runtime`` on ``frames``: the raw graph
-    outputs (``ssd-raw``) and the detections, matched one to one; raises ParityError on any
+    outputs (``ssd-raw``, ``points-raw``: every anchor's or point's box and scores) and the
+    detections, matched one to one; raises ParityError on any
     real difference. Sets the score floor ``PARITY_FLOOR`` (and the card's detection cap)
     on both, and turns the runtime's box voting off (torch has none: compared before it)."""
     from detservo.export.parity import ParityResult, compare_detections, compare_raw
@@ -255,12 +311,10 @@ def parity_with(model, runtime, frames: list[np.ndarray]):
     n = 0
     box = score = 0.0
     raw = None
-    if runtime.graph == "ssd-raw":
+    if runtime.graph in RAW_GRAPHS:
         import torch
 
-        from detservo.export.graph import SSDRawGraph
-
-        raw = SSDRawGraph(model, runtime.height, runtime.width).eval()
+        raw = raw_graph(model, runtime.graph, runtime.width, runtime.height)
     for k, frame in enumerate(frames):
         where = f"sample frame {k}"
         if raw is not None:
@@ -317,7 +371,6 @@ def export_checkpoint(
     ``proposals`` (R-CNN only): the RPN proposals per image the graph keeps, in place of the
     checkpoint recipe's (:func:`~detservo.training.registry.set_inference_limits`)."""
     from detservo.atomic import atomic_file
-    from detservo.export.graph import is_ssd
     from detservo.export.torch_model import load_torch_model
 
     out = Path(out)
@@ -329,12 +382,15 @@ def export_checkpoint(
         raise DetservoError(f"the score threshold must be in (0, 1), got {score_threshold}")
     model, ck = load_torch_model(checkpoint, proposals=proposals)
     frames = sample_frames(samples)
-    graph_kind = "ssd-raw" if is_ssd(model) else "torchvision-full"
+    graph_kind = graph_kind_of(model)
     if box_voting_iou is not None and graph_kind != "ssd-raw":
         raise DetservoError("box voting applies to SSD models only", where=checkpoint)
-    if graph_kind == "torchvision-full" and samples is None:
+    if graph_kind != "ssd-raw" and samples is None:
         frames = sample_frames(None, size=(model.transform.max_size, model.transform.min_size[-1]))
     width, height = graph_input_size(model, ck, frames)
+    level_points = None
+    if graph_kind == "points-raw":
+        level_points = raw_graph(model, graph_kind, width, height).level_points
     card = build_card(
         ck,
         checkpoint,
@@ -346,6 +402,7 @@ def export_checkpoint(
         sizes,
         box_voting_iou,
         score_threshold,
+        level_points,
     )
     validate_robot_fields(card, where=checkpoint)
     card_file = card_path(out)

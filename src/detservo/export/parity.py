@@ -7,8 +7,8 @@ and the score within ``score_tol``. Detections whose score lies within
 is reached) may be present on one side only: rounding moves them across the edge.
 So may detections in an exact tie (another detection of the same class and list
 within 1e-6 in score): which of several equal-score boxes NMS keeps is arbitrary.
-For the ``ssd-raw`` graph the raw outputs (every anchor's box and scores) are
-compared as well, which ties cannot blur.
+For the raw graphs (``ssd-raw``, ``points-raw``) the raw outputs (every anchor's or
+point's box and scores) are compared as well, which ties cannot blur.
 """
 
 from __future__ import annotations
@@ -60,13 +60,13 @@ def _unmatched_ok(d: RawDetections, i: int, floor: float, cap_edge: float | None
 
 
 def raw_difference(a: list[np.ndarray], b: list[np.ndarray]) -> tuple[float, float]:
-    """Largest |difference| of two raw ssd graph outputs: boxes (A, 4) in input pixels,
-    scores (A, C)."""
+    """Largest |difference| of two raw graph outputs: boxes (A, 4) in input pixels,
+    scores (A, C) (A anchors or points)."""
     return float(np.abs(a[0] - b[0]).max()), float(np.abs(a[1] - b[1]).max())
 
 
 def compare_raw(a: list[np.ndarray], b: list[np.ndarray], where: str) -> tuple[float, float]:
-    """Raw ssd graph outputs (boxes (A, 4) input pixels, scores (A, C)) within the tolerances."""
+    """Raw graph outputs (boxes (A, 4) input pixels, scores (A, C)) within the tolerances."""
     box, score = raw_difference(a, b)
     if box > BOX_TOL or score > SCORE_TOL:
         raise ParityError(

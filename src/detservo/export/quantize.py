@@ -1,7 +1,7 @@
 """Static INT8 quantisation (onnxruntime, QDQ) of an exported model, calibrated on images.
 
 Quantised: the convolutional backbone and the classification head (SSD) or the
-backbone and FPN (torchvision-full graphs); weights per channel (int8), activations
+backbone and FPN (points-raw and torchvision-full graphs); weights per channel (int8), activations
 uint8 with MinMax ranges from the calibration frames, preprocessed exactly as the
 runtime does. Kept in float: the box regression head, the anchor decoding, softmax,
 and (R-CNN) the RPN, RoI heads and NMS, because box coordinates need more than 8 bits
@@ -25,7 +25,13 @@ from detservo.export.card import card_path, sha256_file, write_card
 
 QUANTISED_PREFIXES = {
     "ssd-raw": ("/backbone/", "/head/classification_head/"),
+    "points-raw": ("/backbone/",),
     "torchvision-full": ("/model/backbone/",),
+}
+KEPT_FLOAT = {
+    "ssd-raw": "box regression head, anchor decoding, softmax",
+    "points-raw": "head (class, box and centre-ness towers), point decoding, scores",
+    "torchvision-full": "RPN, RoI heads, box decoding, NMS",
 }
 CALIB_MAX_IMAGES = 64
 
@@ -97,9 +103,7 @@ def quantize_export(
             "format": "QDQ static, weights int8 per channel, activations uint8, MinMax",
             "calibration": {"source": str(calib), "images": len(frames)},
             "quantised_nodes": len(nodes),
-            "kept_float": "box regression head, anchor decoding, softmax"
-            if graph == "ssd-raw"
-            else "RPN, RoI heads, box decoding, NMS",
+            "kept_float": KEPT_FLOAT[graph],
             "fp32_model": onnx_path.name,
             "speed": speed,
         }

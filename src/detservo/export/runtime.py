@@ -54,15 +54,24 @@ def nms(boxes: np.ndarray, scores: np.ndarray, iou_threshold: float) -> np.ndarr
     """Greedy NMS: indices kept, by descending score; a box goes if IoU > threshold with a kept one.
 
     OpenCV's ``dnn.NMSBoxes`` (C++, same rule and IoU as torchvision's ``nms``; about 5x
-    faster than a numpy loop for a few hundred boxes).
+    faster than a numpy loop for a few hundred boxes). A box of zero or negative width
+    or height (a point's box clipped at the input's edge) overlaps nothing: torchvision
+    keeps every such box (its IoU with another is 0, or 0 / 0 between two of them), where
+    NMSBoxes counts two empty boxes as the same; they bypass it.
     """
     if len(boxes) == 0:
         return np.zeros(0, dtype=np.int64)
-    xywh = np.column_stack([boxes[:, :2], boxes[:, 2:] - boxes[:, :2]]).astype(np.float64)
-    # NMSBoxes wants a score threshold >= 0 and keeps scores above it: shift scores to >= 1
-    shifted = (scores.astype(np.float64) - min(float(scores.min()), 0.0) + 1.0).tolist()
-    keep = cv2.dnn.NMSBoxes(xywh.tolist(), shifted, 0.0, iou_threshold)
-    keep = np.asarray(keep, dtype=np.int64).reshape(-1)
+    empty = (boxes[:, 2] <= boxes[:, 0]) | (boxes[:, 3] <= boxes[:, 1])
+    rest = np.flatnonzero(~empty)
+    keep = np.flatnonzero(empty)
+    if rest.size:
+        b = boxes[rest]
+        xywh = np.column_stack([b[:, :2], b[:, 2:] - b[:, :2]]).astype(np.float64)
+        s = scores[rest].astype(np.float64)
+        # NMSBoxes wants a score threshold >= 0 and keeps scores above it: shift to >= 1
+        shifted = (s - min(float(s.min()), 0.0) + 1.0).tolist()
+        kept = cv2.dnn.NMSBoxes(xywh.tolist(), shifted, 0.0, iou_threshold)
+        keep = np.concatenate([keep, rest[np.asarray(kept, dtype=np.int64).reshape(-1)]])
     return keep[np.argsort(-scores[keep], kind="stable")]
 
 
@@ -129,6 +138,44 @@ def ssd_postprocess(
     keep = batched_nms(b, s, lab, nms_iou)[:max_detections]
     kept_boxes = b[keep] if voting_iou is None else box_voting(keep, b, s, lab, voting_iou)
     return kept_boxes, lab[keep], s[keep]
+
+
+def points_postprocess(
+    boxes: np.ndarray,
+    scores: np.ndarray,
+    level_points: list[int],
+    score_threshold: float,
+    nms_iou: float,
+    topk: int,
+    max_detections: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """torchvision's FCOS postprocessing on the ``points-raw`` graph's outputs.
+
+    ``boxes`` (P, 4) and ``scores`` (P, C) hold the points level by level,
+    ``level_points`` of them per level. Per level: its (point, class) pairs with
+    score > ``score_threshold``, the top ``topk`` of them (over the level's P_l x C
+    pairs, not per class); then NMS per class over all levels at ``nms_iou`` and the
+    ``max_detections`` best. Returns boxes (N, 4), class ids (N,) without background,
+    scores (N,), by descending score.
+    """
+    n_classes = scores.shape[1]
+    kept_points, kept_labels, kept_scores = [], [], []
+    start = 0
+    for n in level_points:
+        s = scores[start : start + n].reshape(-1)  # pair k: point k // C, class k % C
+        idx = np.flatnonzero(s > score_threshold)
+        if idx.size > topk:
+            idx = idx[np.argpartition(-s[idx], topk - 1)[:topk]]
+        kept_points.append(start + idx // n_classes)
+        kept_labels.append(idx % n_classes)
+        kept_scores.append(s[idx])
+        start += n
+    points = np.concatenate(kept_points)
+    b = boxes[points].astype(np.float64)
+    s = np.concatenate(kept_scores).astype(np.float64)
+    lab = np.concatenate(kept_labels).astype(np.int64)
+    keep = batched_nms(b, s, lab, nms_iou)[:max_detections]
+    return b[keep], lab[keep], s[keep]
 
 
 def session_options(threads: int | None):
@@ -210,6 +257,7 @@ class OnnxModel:
         self.max_detections = int(post["max_detections"])
         voting = post.get("box_voting_iou")
         self.box_voting_iou = None if voting is None else float(voting)
+        self.level_points = post.get("level_points")
         self.classes = list(self.card["classes"])
         self.threads = self.session.get_session_options().intra_op_num_threads
 
@@ -235,7 +283,7 @@ class OnnxModel:
         # changes, and the multiply runs on the model's input, not on the larger frame
         x *= np.float32(self.scale)
         x = np.ascontiguousarray(x.transpose(2, 0, 1))
-        return x[None] if self.graph == "ssd-raw" else x
+        return x[None] if self.card["input"]["layout"] == "NCHW" else x
 
     def run_graph(self, x: np.ndarray) -> list[np.ndarray]:
         return self.session.run(None, {self.input.name: x})
@@ -250,6 +298,16 @@ class OnnxModel:
                 self.topk,
                 self.max_detections,
                 self.box_voting_iou,
+            )
+        elif self.graph == "points-raw":
+            boxes, labels, scores = points_postprocess(
+                outputs[0],
+                outputs[1],
+                self.level_points,
+                self.score_threshold,
+                self.nms_iou,
+                self.topk,
+                self.max_detections,
             )
         else:
             boxes, labels, scores = outputs

@@ -24,8 +24,8 @@ once (a head shared by the pyramid levels: ``conv.0_1``, ``conv.0_2``) must hold
 weight. GroupNorm (exported as InstanceNormalization, then a Mul by its scale and an Add
 of its shift) is read back from those constants. Every parameter of the model must be
 given by the graph. The rebuilt model is then held to the ONNX file on the calibration
-images: an ``ssd-raw`` graph's decoded boxes and class scores, a ``torchvision-full``
-graph's detections after its NMS, must match onnxruntime's.
+images: an ``ssd-raw`` or ``points-raw`` graph's decoded boxes and class scores, a
+``torchvision-full`` graph's detections after its NMS, must match onnxruntime's.
 """
 
 from __future__ import annotations
@@ -67,8 +67,9 @@ class Unfolded:
 REPEAT_SUFFIX = re.compile(r"_\d+$")
 """The exporter's mark on the second and later calls of one module (``bbox_reg_2``)."""
 
-WRAPPER = {"ssd-raw": "", "torchvision-full": "model"}
-"""Scope of the detector inside each graph kind's traced module (``FullGraph.model``)."""
+WRAPPER = {"ssd-raw": "", "points-raw": "", "torchvision-full": "model"}
+"""Scope of the detector inside each graph kind's traced module (``FullGraph.model``; the
+raw graphs call the detector's parts, not the detector)."""
 
 
 def module_path(node_name: str, wrapper: str = "") -> str:
@@ -304,10 +305,11 @@ def graph_difference(graph: torch.nn.Module, runtime, x: torch.Tensor) -> tuple[
 
 def check_trainable(card: dict, where: str | Path) -> None:
     """Refuse (one line naming ``where``) an export whose weights cannot be unfolded: a
-    graph kind other than ``ssd-raw`` and ``torchvision-full``, or an INT8 model."""
+    graph kind other than ``ssd-raw``, ``points-raw`` and ``torchvision-full``, or an
+    INT8 model."""
     if card.get("graph") not in WRAPPER:
         raise DetservoError(
-            f"a {card.get('graph')!r} graph cannot be trained from (ssd-raw and "
+            f"a {card.get('graph')!r} graph cannot be trained from (ssd-raw, points-raw and "
             "torchvision-full can): start from the run's checkpoint (weights/last.pt)",
             where=where,
         )
@@ -352,11 +354,11 @@ def unfold_onnx(
     x = torch.from_numpy(np.stack([runtime.preprocess(f, "RGB").reshape(shape) for f in frames]))
     was_training = model.training
     model.eval()
-    if runtime.graph == "ssd-raw":
-        from detservo.export.graph import SSDRawGraph
+    if runtime.graph in ("ssd-raw", "points-raw"):
+        from detservo.export.onnx_export import raw_graph
 
-        graph = SSDRawGraph(model, runtime.height, runtime.width)
-        unfold_batchnorm(graph, x, folded)
+        graph = raw_graph(model, runtime.graph, runtime.width, runtime.height)
+        unfold_batchnorm(lambda chunk: [graph(image[None]) for image in chunk], x, folded)
         box_diff, score_diff = graph_difference(graph, runtime, x)
     else:
         from detservo.export.onnx_export import parity_with
