@@ -309,3 +309,31 @@ def test_int8_quantises_a_points_raw_backbone_and_keeps_its_layout(points_export
     assert int8["quantisation"]["kept_float"].startswith("head")
     model = OnnxModel(tmp_path / "lite-int8.onnx", threads=1, score_threshold=0.01)
     assert len(model(_noise(5))) > 0
+
+
+def test_an_fcos_that_scores_background_exports_without_it(toy_ds, tmp_path):
+    """A barely trained FCOS scores torchvision's background label 0 over the floor (torch
+    detections of class -1): the graph has no such column, the export's parity holds it
+    to the torch model without that column, and no detection is of class -1."""
+    from detservo.export.graph import without_background
+    from detservo.export.onnx_export import export_checkpoint
+    from detservo.export.torch_model import torch_detect
+
+    from .fixtures import save_toy_checkpoint
+
+    model = _toy_fcos()
+    with torch.no_grad():
+        model.head.classification_head.cls_logits.bias[0] = 2.0
+    checkpoint = save_toy_checkpoint(tmp_path / "w" / "best.pt", model, LITE, INPUT, toy_ds)
+    card = export_checkpoint(checkpoint, tmp_path / "bg.onnx")
+    assert card["parity"]["detections_compared"] > 0
+    torch_model = _torch_model(checkpoint)
+    frame = _noise(7)
+    assert (torch_detect(torch_model, frame).class_ids == -1).any()
+    with without_background(torch_model):
+        a = torch_detect(torch_model, frame)
+    b = OnnxModel(tmp_path / "bg.onnx", threads=1, score_threshold=0.01)(frame)
+    assert not (a.class_ids == -1).any() and not (b.class_ids == -1).any()
+    n, _, _ = compare_detections(a, b, 0.01, 100, "noise frame")
+    assert n == len(b) > 0
+    assert (torch_detect(torch_model, frame).class_ids == -1).any()  # the hook is gone

@@ -35,8 +35,8 @@ sqrt(sigmoid(z_c) sigmoid(z_ctr)), class logit z_c and centre-ness logit z_ctr: 
 ``FCOS.postprocess_detections`` ranks. Without the background column: torchvision's
 FCOS has a logit for label 0 too, which training holds at target 0 everywhere (no box
 has label 0); torch's detections of label 0 would be class -1, none of the card's
-classes, and the graph leaves that column out (the export's parity check fails on any
-such detection over its floor). Outputs ``boxes`` (P, 4) and ``scores`` (P, C), the
+classes, and the graph leaves that column out (the export's parity check holds the graph
+to the torch model without it, :func:`without_background`). Outputs ``boxes`` (P, 4) and ``scores`` (P, C), the
 points level by level (the card's ``postprocess.level_points``), within a level
 row-major. Per level the score floor and the top-k (point, class) pairs, then per-class
 NMS over all levels and the cap run in numpy
@@ -54,6 +54,7 @@ These inputs and outputs are what the runtime holds a loaded graph to
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import torch
@@ -121,6 +122,31 @@ class FCOSPoints:
             torch.sigmoid(head["cls_logits"][0][:, 1:]) * torch.sigmoid(head["bbox_ctrness"][0])
         )
         return boxes, scores, self.level_sizes
+
+
+@contextlib.contextmanager
+def without_background(model: torch.nn.Module, graph_kind: str = "points-raw"):
+    """Within the block, a torchvision FCOS ``model`` scores torchvision's label 0
+    (background) nowhere: its class logit is -inf, so its score sqrt(sigmoid(z_0) ...)
+    is 0 and never passes a floor, and the per-level top-k ranks the C classes only, as
+    the ``points-raw`` graph's outputs do (the module docstring). Other models and
+    other graph kinds are left as they are."""
+    from torchvision.models.detection.fcos import FCOS
+
+    if graph_kind != "points-raw" or not isinstance(model, FCOS):
+        yield model
+        return
+
+    def drop_background(_module, _inputs, outputs):
+        logits = outputs["cls_logits"].clone()
+        logits[..., 0] = float("-inf")
+        return {**outputs, "cls_logits": logits}
+
+    handle = model.head.register_forward_hook(drop_background)
+    try:
+        yield model
+    finally:
+        handle.remove()
 
 
 def padded_size(model: torch.nn.Module, height: int, width: int) -> tuple[int, int]:

@@ -299,7 +299,10 @@ def parity_with(model, runtime, frames: list[np.ndarray]):
     outputs (``ssd-raw``, ``points-raw``: every anchor's or point's box and scores) and the
     detections, matched one to one; raises ParityError on any
     real difference. Sets the score floor ``PARITY_FLOOR`` (and the card's detection cap)
-    on both, and turns the runtime's box voting off (torch has none: compared before it)."""
+    on both, and turns the runtime's box voting off (torch has none: compared before it).
+    Against a ``points-raw`` graph, an FCOS model's detections are its own without the
+    background column (:func:`~detservo.export.graph.without_background`), as the graph's."""
+    from detservo.export.graph import without_background
     from detservo.export.parity import ParityResult, compare_detections, compare_raw
     from detservo.export.torch_model import torch_detect
     from detservo.training.registry import set_inference_limits
@@ -323,7 +326,8 @@ def parity_with(model, runtime, frames: list[np.ndarray]):
                 ref = [t.numpy() for t in raw(torch.from_numpy(x))]
             bd, sd = compare_raw(ref, runtime.run_graph(x), where)
             box, score = max(box, bd), max(score, sd)
-        a = torch_detect(model, frame)
+        with without_background(model, runtime.graph):
+            a = torch_detect(model, frame)
         b = runtime(frame)
         m, bd, sd = compare_detections(a, b, PARITY_FLOOR, cap, where=where)
         n, box, score = n + m, max(box, bd), max(score, sd)
