@@ -2,7 +2,8 @@
 
 The bad graphs are built here with onnx's helper API: tiny graphs carrying a shipped
 model's metadata (its card's seal included) and a card whose sha256 is theirs, so every
-check before the layout passes. Both shipped models load."""
+check before the layout passes (a torchvision-full card is the accurate tier's with that
+graph kind, as an R-CNN export has it). Both shipped models load."""
 
 from __future__ import annotations
 
@@ -20,14 +21,23 @@ from detservo.servo.detector import Detector
 
 EXPORT = Path(__file__).resolve().parents[2] / "export"
 SSD = EXPORT / "ssdlite-rcll.onnx"  # ssd-raw, 320 x 320, 3 classes
-FCOS = EXPORT / "fcos-rcll.onnx"  # torchvision-full, 640 x 480
+FCOS = EXPORT / "fcos-rcll.onnx"  # points-raw, 640 x 480, 6800 points, 3 classes
 
 F, I64, F64 = "float32", "int64", "float64"
 
 
-def build_graph(path: Path, shipped: Path, inputs, outputs, identity: bool = False) -> Path:
+def full_card() -> dict:
+    """The accurate tier's card as a torchvision-full export's (NMS in the graph)."""
+    card = read_card(FCOS.with_suffix(".json"))
+    card["graph"], card["input"]["layout"] = "torchvision-full", "CHW"
+    card["postprocess"].update(level_points=None, where="in the graph")
+    return card
+
+
+def build_graph(path: Path, shipped, inputs, outputs, identity: bool = False) -> Path:
     """An ONNX file at ``path`` with ``inputs`` / ``outputs`` [(name, dtype, shape)] and the
-    metadata of ``shipped``, and its card (``shipped``'s, with this file's sha256).
+    metadata of ``shipped`` (a shipped model's path, or a card), and its card
+    (``shipped``'s, with this file's sha256).
 
     Each output is a constant of its shape, zeros (a named size is 0, so the outputs hold
     no detections), or, with ``identity``, the one output is the input passed through."""
@@ -56,7 +66,7 @@ def build_graph(path: Path, shipped: Path, inputs, outputs, identity: bool = Fal
     graph = helper.make_graph(nodes, "bad", [info(*i) for i in inputs], [info(*o) for o in outputs])
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     model.ir_version = 8
-    card = read_card(shipped.with_suffix(".json"))
+    card = read_card(shipped.with_suffix(".json")) if isinstance(shipped, Path) else shipped
     for key, value in onnx_metadata(card).items():
         entry = model.metadata_props.add()
         entry.key, entry.value = key, value
@@ -69,10 +79,14 @@ def build_graph(path: Path, shipped: Path, inputs, outputs, identity: bool = Fal
 
 SSD_IN = [("images", F, [1, 3, 320, 320])]
 SSD_OUT = [("boxes", F, [3234, 4]), ("scores", F, [3234, 3])]
-FCOS_IN = [("images", F, [3, 480, 640])]
-FCOS_OUT = [("boxes", F, ["n", 4]), ("labels", I64, ["n"]), ("scores", F, ["n"])]
+FCOS_IN = [("images", F, [1, 3, 480, 640])]
+FCOS_OUT = [("boxes", F, [6800, 4]), ("scores", F, [6800, 3])]
+FULL = "full"  # full_card(), built per test
+FULL_IN = [("images", F, [3, 480, 640])]
+FULL_OUT = [("boxes", F, ["n", 4]), ("labels", I64, ["n"]), ("scores", F, ["n"])]
 SSD_LAYOUT = "the card's ssd-raw layout"
-FCOS_LAYOUT = "the card's torchvision-full layout"
+FCOS_LAYOUT = "the card's points-raw layout"
+FULL_LAYOUT = "the card's torchvision-full layout"
 
 BAD = {
     "identity": (
@@ -164,32 +178,58 @@ BAD = {
         SSD_OUT,
         f"refused: the graph's inputs are input, {SSD_LAYOUT} names them images",
     ),
-    "fcos labels dtype": (
-        FCOS,
-        FCOS_IN,
+    "full labels dtype": (
+        FULL,
+        FULL_IN,
         [("boxes", F, ["n", 4]), ("labels", F, ["n"]), ("scores", F, ["n"])],
-        f"refused: the graph's output labels is float32, {FCOS_LAYOUT} says int64",
+        f"refused: the graph's output labels is float32, {FULL_LAYOUT} says int64",
     ),
-    "fcos ssd outputs": (
-        FCOS,
-        FCOS_IN,
+    "full raw outputs": (
+        FULL,
+        FULL_IN,
         [("boxes", F, ["n", 4]), ("scores", F, ["n", 3])],
-        f"refused: the graph has 2 outputs (boxes, scores), {FCOS_LAYOUT} has 3 "
+        f"refused: the graph has 2 outputs (boxes, scores), {FULL_LAYOUT} has 3 "
         "(boxes, labels, scores)",
     ),
-    "fcos batched input": (
-        FCOS,
+    "full batched input": (
+        FULL,
         [("images", F, [1, 3, 480, 640])],
-        FCOS_OUT,
-        f"refused: the graph's input images has rank 4 ([1, 3, 480, 640]), {FCOS_LAYOUT} "
+        FULL_OUT,
+        f"refused: the graph's input images has rank 4 ([1, 3, 480, 640]), {FULL_LAYOUT} "
         "has rank 3 ([3, 480, 640])",
     ),
-    "fcos box rank": (
+    "full box rank": (
+        FULL,
+        FULL_IN,
+        [("boxes", F, [5]), ("labels", I64, [5]), ("scores", F, [5])],
+        f"refused: the graph's output boxes has rank 1 ([5]), {FULL_LAYOUT} has rank 2 "
+        "([detections, 4])",
+    ),
+    "fcos point count": (
         FCOS,
         FCOS_IN,
-        [("boxes", F, [5]), ("labels", I64, [5]), ("scores", F, [5])],
-        f"refused: the graph's output boxes has rank 1 ([5]), {FCOS_LAYOUT} has rank 2 "
-        "([detections, 4])",
+        [("boxes", F, [6801, 4]), ("scores", F, [6801, 3])],
+        f"refused: the graph's output boxes is [6801, 4], {FCOS_LAYOUT} says [6800, 4]",
+    ),
+    "fcos full outputs": (
+        FCOS,
+        FCOS_IN,
+        FULL_OUT,
+        f"refused: the graph has 3 outputs (boxes, labels, scores), {FCOS_LAYOUT} has 2 "
+        "(boxes, scores)",
+    ),
+    "fcos unbatched input": (
+        FCOS,
+        FULL_IN,
+        FCOS_OUT,
+        f"refused: the graph's input images has rank 3 ([3, 480, 640]), {FCOS_LAYOUT} "
+        "has rank 4 ([1, 3, 480, 640])",
+    ),
+    "fcos class count": (
+        FCOS,
+        FCOS_IN,
+        [("boxes", F, [6800, 4]), ("scores", F, [6800, 4])],
+        f"refused: the graph's output scores is [6800, 4], {FCOS_LAYOUT} says [6800, 3]",
     ),
 }
 
@@ -198,6 +238,7 @@ BAD = {
 def test_a_graph_that_is_not_its_cards_layout_is_refused_in_one_line(tmp_path, case):
     pytest.importorskip("onnxruntime")
     shipped, inputs, outputs, problem = BAD[case]
+    shipped = full_card() if shipped == FULL else shipped
     path = build_graph(tmp_path / "bad.onnx", shipped, inputs, outputs, case == "identity")
     with pytest.raises(DetservoError) as info:
         OnnxModel(path, threads=1)
@@ -208,12 +249,14 @@ def test_a_graph_that_is_not_its_cards_layout_is_refused_in_one_line(tmp_path, c
 
 
 @pytest.mark.parametrize(
-    ("shipped", "inputs", "outputs"), [(SSD, SSD_IN, SSD_OUT), (FCOS, FCOS_IN, FCOS_OUT)]
+    ("shipped", "inputs", "outputs"),
+    [(SSD, SSD_IN, SSD_OUT), (FCOS, FCOS_IN, FCOS_OUT), (FULL, FULL_IN, FULL_OUT)],
 )
 def test_a_graph_of_the_cards_layout_loads_and_runs(tmp_path, shipped, inputs, outputs):
     """The same construction with the layout right: it loads, and its (empty) outputs
     are read as detections."""
     pytest.importorskip("onnxruntime")
+    shipped = full_card() if shipped == FULL else shipped
     path = build_graph(tmp_path / "good.onnx", shipped, inputs, outputs)
     detections = OnnxModel(path, threads=1)(np.zeros((120, 160, 3), np.uint8))
     assert len(detections) == 0 and detections.boxes.shape == (0, 4)

@@ -1,5 +1,5 @@
 """The shipped exports as training weights: the accurate tier's FCOS export
-(export/fcos-rcll.onnx, a fixed 640 x 480 torchvision-full graph) starts a run on data of
+(export/fcos-rcll.onnx, a fixed 640 x 480 points-raw graph) starts a run on data of
 any frame size, and a recipe of another model says what is wrong."""
 
 from pathlib import Path
