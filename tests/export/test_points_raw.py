@@ -258,6 +258,13 @@ def test_training_on_from_the_export_reproduces_it(points_export, fcos_checkpoin
         heads = [m.head(list(m.backbone(x).values())) for m in (original, rebuilt)]
     for key in ("cls_logits", "bbox_regression", "bbox_ctrness"):
         torch.testing.assert_close(heads[1][key], heads[0][key], atol=1e-4, rtol=1e-4)
+    # the loader's own check, against every point of the file's outputs
+    from detservo.training.onnx_weights import unfold_onnx
+
+    split = load(toy_ds)["train"]
+    report = unfold_onnx(build_model(LITE, 3, INPUT), path, [split.read_image(0)])
+    assert report.max_box_diff_px <= 0.05 and report.max_score_diff <= 1e-4
+    assert report.batchnorms > 0 and report.convolutions > report.batchnorms
 
 
 def test_a_model_with_points_outputs_goes_through_the_same_graph(fcos_checkpoint):
