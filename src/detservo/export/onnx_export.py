@@ -51,11 +51,12 @@ GRAPH_CHOICE = {
         "network + per-point box decoding in ONNX, per-level score floor and top-k, "
         "per-class NMS (OpenCV) and the cap on the robot side, as torchvision's FCOS does "
         "them; against torchvision's full graph with NMS inside, the accurate tier (FCOS, "
-        "640 x 480) measured interleaved at 2 threads on 10 renders x 20 rounds: 6.05 vs "
-        "5.20 inferences/s end to end, 7.39 vs 6.44 graph alone (shared CPU at load 3.3-5.0, "
-        "about a third of its quiet speed); onnxruntime's profile at 1 thread: 89 vs 109 ms, "
-        "the difference the graph's NMS and top-k; chosen for that speed, and because the "
-        "score threshold stays a runtime choice and parity can be checked point by point"
+        "640 x 480) on 10 renders, the two interleaved, medians: 1.09-1.23 times the "
+        "inferences/s end to end at 2 threads in 5 runs, 1.09 at 1 thread, on a shared "
+        "CPU at load 2.9-6.7; onnxruntime's profile at 1 thread: 89 vs 109 ms per call, "
+        "the difference the full graph's top-k and NMS, the rest its convolutions; chosen "
+        "for that speed, and because the score threshold stays a runtime choice and "
+        "parity can be checked point by point"
     ),
     "torchvision-full": (
         "torchvision's whole graph with NMS inside: R-CNN's RPN and RoI stages cannot run "
