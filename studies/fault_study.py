@@ -118,7 +118,9 @@ def image_cells(n: int = 10) -> list[Cell]:
             arg = pattern.format(a, lo=round(1 - a, 3), hi=round(1 + a, 3))
             cells.append(Cell("image", label, fmt.format(a), FAST, n, _fault(arg), ("vs",)))
     cells.append(
-        Cell("image", "gripper in view", "on", FAST, n, _fault("image.gripper_in_view=true"), ("vs",))
+        Cell(
+            "image", "gripper in view", "on", FAST, n, _fault("image.gripper_in_view=true"), ("vs",)
+        )
     )
     return cells
 

@@ -214,7 +214,7 @@ def test_it_learns_a_box_it_is_shown():
         opt.zero_grad()
         loss.backward()
         opt.step()
-        losses.append(float(loss))
+        losses.append(float(loss.detach()))
     assert losses[-1] < 0.5 * losses[0]
     recalibrate_batchnorm(model, [([image, image], [target, target], None)], [], "cpu", 1)
     model.eval()

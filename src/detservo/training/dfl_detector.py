@@ -3,7 +3,7 @@ decoupled head whose box edges are distributions.
 
 The parts, from the published designs (PANet's path aggregation; GFL's distribution
 focal and quality focal losses; TOOD's task-aligned assignment; the decoupled class and
-box branches of YOLOX; RTMDet's convolutions shared over levels with a BatchNorm each):
+box branches of YOLOX):
 
 - **Body**: ``mobilenet_v3_large(reduced_tail=True)`` with SSDlite's BatchNorm, tapped
   after blocks 6, 12 and 16 (strides 8, 16, 32; 40, 112, 480 channels), as
@@ -12,10 +12,13 @@ box branches of YOLOX; RTMDet's convolutions shared over levels with a BatchNorm
 - **Neck** (:class:`PanNeck`): 1 x 1 laterals to ``NECK_CHANNELS``; a top-down path
   (upsample x2, add, fuse) then a bottom-up path (3 x 3 depthwise stride-2, add, fuse);
   a fuse is a separable block (3 x 3 depthwise, 1 x 1 pointwise, BatchNorm, ReLU).
-- **Head** (:class:`DecoupledHead`): per branch (class, box) ``HEAD_DEPTH`` separable
-  blocks whose convolutions are shared by the three levels, each level with its own
-  BatchNorm; the class branch ends in C logits, the box branch in 4 (R + 1) edge logits
-  (:mod:`detservo.training.dfl_losses`, R = ``REG_MAX``).
+- **Head** (:class:`DecoupledHead`): per level a class and a box branch of
+  ``HEAD_DEPTH`` separable blocks each; the class branch ends in C logits, the box branch
+  in 4 (R + 1) edge logits (:mod:`detservo.training.dfl_losses`, R = ``REG_MAX``). The
+  levels do not share weights: a convolution shared by levels with a BatchNorm per level
+  folds into a different weight per level in the export, which could then not be
+  trained on (:mod:`detservo.training.onnx_weights`); unshared, the head costs the same
+  multiply-adds and holds 72,000 parameters (three classes) against 25,000.
 - **Points**: level l of stride s_l has one point per cell at ((i + 0.5) s_l,
   (j + 0.5) s_l) in the padded input's pixels.
 - **Training**: :func:`detservo.training.task_aligned.assign` per image; loss
@@ -128,45 +131,41 @@ class Backbone(torch.nn.Module):
         return self.fpn(list(self.body(x).values()))
 
 
-class SharedBranch(torch.nn.Module):
-    """``depth`` separable blocks shared by ``levels`` levels (one BatchNorm per level),
-    then a 1 x 1 output convolution of ``outputs`` channels."""
-
-    def __init__(self, channels: int, depth: int, levels: int, outputs: int):
-        super().__init__()
-        self.convs = torch.nn.ModuleList(
-            torch.nn.Sequential(*separable(channels, channels)) for _ in range(depth)
-        )
-        self.norms = torch.nn.ModuleList(
-            torch.nn.ModuleList(torch.nn.BatchNorm2d(channels) for _ in range(depth))
-            for _ in range(levels)
-        )
-        self.out = torch.nn.Conv2d(channels, outputs, 1)
-
-    def forward(self, x: torch.Tensor, level: int) -> torch.Tensor:
-        for conv, norm in zip(self.convs, self.norms[level], strict=True):
-            x = F.relu(norm(conv(x)))
-        return self.out(x)
+def branch(channels: int, depth: int, outputs: int) -> torch.nn.Sequential:
+    """``depth`` separable blocks (3 x 3 depthwise, 1 x 1 pointwise, BatchNorm, ReLU), then a
+    1 x 1 output convolution of ``outputs`` channels."""
+    layers: list[torch.nn.Module] = []
+    for _ in range(depth):
+        layers += [*separable(channels, channels), torch.nn.BatchNorm2d(channels), torch.nn.ReLU()]
+    return torch.nn.Sequential(*layers, torch.nn.Conv2d(channels, outputs, 1))
 
 
 class DecoupledHead(torch.nn.Module):
-    """Class and box branches (:class:`SharedBranch`) over the neck's levels."""
+    """Per level a class branch and a box branch (:func:`branch`); their output layers
+    start at class probability ``PRIOR`` and at the distributions' uniform logits."""
 
     def __init__(self, channels: int, num_classes: int, depth: int, levels: int, reg_max: int):
         super().__init__()
-        self.classification = SharedBranch(channels, depth, levels, num_classes)
-        self.regression = SharedBranch(channels, depth, levels, 4 * (reg_max + 1))
-        torch.nn.init.constant_(self.classification.out.bias, -math.log((1 - PRIOR) / PRIOR))
-        torch.nn.init.normal_(self.classification.out.weight, std=0.01)
-        torch.nn.init.normal_(self.regression.out.weight, std=0.01)
-        torch.nn.init.zeros_(self.regression.out.bias)
+        self.classification = torch.nn.ModuleList(
+            branch(channels, depth, num_classes) for _ in range(levels)
+        )
+        self.regression = torch.nn.ModuleList(
+            branch(channels, depth, 4 * (reg_max + 1)) for _ in range(levels)
+        )
+        for cls, reg in zip(self.classification, self.regression, strict=True):
+            torch.nn.init.normal_(cls[-1].weight, std=0.01)
+            torch.nn.init.constant_(cls[-1].bias, -math.log((1 - PRIOR) / PRIOR))
+            torch.nn.init.normal_(reg[-1].weight, std=0.01)
+            torch.nn.init.zeros_(reg[-1].bias)
 
     def forward(self, levels: list[torch.Tensor]) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """Per level (class logits (B, HW, C), edge logits (B, HW, 4 (R + 1)))."""
         out = []
-        for level, x in enumerate(levels):
-            cls = self.classification(x, level).flatten(2).transpose(1, 2)
-            reg = self.regression(x, level).flatten(2).transpose(1, 2)
+        for cls_branch, reg_branch, x in zip(
+            self.classification, self.regression, levels, strict=True
+        ):
+            cls = cls_branch(x).flatten(2).transpose(1, 2)
+            reg = reg_branch(x).flatten(2).transpose(1, 2)
             out.append((cls, reg))
         return out
 
