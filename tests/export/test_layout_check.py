@@ -262,7 +262,15 @@ def test_a_graph_of_the_cards_layout_loads_and_runs(tmp_path, shipped, inputs, o
     assert len(detections) == 0 and detections.boxes.shape == (0, 4)
 
 
-@pytest.mark.parametrize("shipped", [SSD, FCOS, EXPORT / "candidates" / "ssdlite-rcll-step8.onnx"])
+@pytest.mark.parametrize(
+    "shipped",
+    [
+        SSD,
+        FCOS,
+        EXPORT / "candidates" / "ssdlite-rcll-step8.onnx",
+        EXPORT / "candidates" / "dfl-rcll-step8.onnx",
+    ],
+)
 def test_the_shipped_models_load(shipped):
     pytest.importorskip("onnxruntime")
     model = OnnxModel(shipped, threads=1)
