@@ -318,12 +318,13 @@ def test_anchor_scales_travel_with_the_checkpoint(tiny, tmp_path):
         p
         for p in (RECIPES.parent / "studies" / "configs" / "design-arms").glob("*.yaml")
         if not p.name.startswith("augment-")
-    ),
+    )
+    + sorted((RECIPES.parent / "studies" / "configs" / "scratch").glob("*.yaml")),
     ids=lambda p: p.name,
 )
 def test_shipped_training_recipes_load(path):
-    """Every model recipe under training/ and every fine-tuning and design arm of docs/TRAINING.md
-    parses with strict keys, names a registered model and finds its augmentation recipe
+    """Every model recipe under training/ and every fine-tuning, design and learning-speed
+    arm of docs/TRAINING.md parses with strict keys, names a registered model and finds its augmentation recipe
     (the commands in the docs run them)."""
     r = load_recipe(path)
     assert r.model in available_models()
