@@ -71,18 +71,10 @@ def mosaic(tiles: list[Tile], rng: np.random.Generator, min_visibility: float = 
         canvas[y0:y1, x0:x1] = tile.image[oy : oy + rh, ox : ox + rw]
         boxes = np.asarray(tile.boxes, np.float64).reshape(-1, 4)
         moved = boxes + np.array([x0 - ox, y0 - oy, x0 - ox, y0 - oy], dtype=np.float64)
-        clipped = np.column_stack(
-            [
-                np.clip(moved[:, 0], x0, x1),
-                np.clip(moved[:, 1], y0, y1),
-                np.clip(moved[:, 2], x0, x1),
-                np.clip(moved[:, 3], y0, y1),
-            ]
-        )
-        whole = area(moved)
+        clipped = np.clip(moved, [x0, y0, x0, y0], [x1, y1, x1, y1])
+        whole, inside = area(moved), area(clipped)
         with np.errstate(divide="ignore", invalid="ignore"):
-            kept = np.where(whole > 0, area(clipped) / whole, 0.0) >= min_visibility
-        kept &= area(clipped) > 0
+            kept = (inside > 0) & (np.where(whole > 0, inside / whole, 0.0) >= min_visibility)
         all_boxes.append(clipped[kept])
         all_labels.append(np.asarray(tile.labels, np.int64).reshape(-1)[kept])
     return Tile(

@@ -59,12 +59,14 @@ import math
 
 import torch
 from torchvision.models.detection.image_list import ImageList
+from torchvision.ops import clip_boxes_to_image
 
 from detservo.errors import DetservoError
 
 
-class SSDRawGraph(torch.nn.Module):
-    """SSD / SSDlite without the torchvision transform and NMS (see module docstring)."""
+class _RawGraph(torch.nn.Module):
+    """What both raw graphs share: the detector, its fixed height x width input and its
+    normalisation x_n = (x - mean) / std as buffers."""
 
     def __init__(self, model: torch.nn.Module, height: int, width: int):
         super().__init__()
@@ -74,6 +76,16 @@ class SSDRawGraph(torch.nn.Module):
         self.register_buffer("mean", mean)
         self.register_buffer("std", std)
         self.height, self.width = height, width
+
+    def normalise(self, images: torch.Tensor) -> torch.Tensor:
+        return (images - self.mean) / self.std
+
+
+class SSDRawGraph(_RawGraph):
+    """SSD / SSDlite without the torchvision transform and NMS (see module docstring)."""
+
+    def __init__(self, model: torch.nn.Module, height: int, width: int):
+        super().__init__(model, height, width)
         with torch.no_grad():  # anchors depend only on the fixed input size
             dummy = torch.zeros(1, 3, height, width)
             feats = list(model.backbone(dummy).values())
@@ -81,19 +93,11 @@ class SSDRawGraph(torch.nn.Module):
         self.register_buffer("anchors", anchors)
 
     def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        x = (images - self.mean) / self.std
+        x = self.normalise(images)
         feats = list(self.model.backbone(x).values())
         head = self.model.head(feats)
         boxes = self.model.box_coder.decode_single(head["bbox_regression"][0], self.anchors)
-        boxes = torch.stack(
-            [
-                boxes[:, 0].clamp(0, self.width),
-                boxes[:, 1].clamp(0, self.height),
-                boxes[:, 2].clamp(0, self.width),
-                boxes[:, 3].clamp(0, self.height),
-            ],
-            dim=1,
-        )
+        boxes = clip_boxes_to_image(boxes, (self.height, self.width))
         scores = torch.softmax(head["cls_logits"][0], dim=-1)[:, 1:]
         return boxes, scores
 
@@ -155,7 +159,7 @@ def padded_size(model: torch.nn.Module, height: int, width: int) -> tuple[int, i
     return math.ceil(height / d) * d, math.ceil(width / d) * d
 
 
-class PointsRawGraph(torch.nn.Module):
+class PointsRawGraph(_RawGraph):
     """An anchor-free detector without the torchvision transform and NMS (module docstring).
 
     The per-point outputs come from ``model.points_outputs(x)`` where the model has that
@@ -166,13 +170,7 @@ class PointsRawGraph(torch.nn.Module):
     per level, in output order."""
 
     def __init__(self, model: torch.nn.Module, height: int, width: int):
-        super().__init__()
-        self.model = model
-        mean = torch.tensor(model.transform.image_mean, dtype=torch.float32).view(1, 3, 1, 1)
-        std = torch.tensor(model.transform.image_std, dtype=torch.float32).view(1, 3, 1, 1)
-        self.register_buffer("mean", mean)
-        self.register_buffer("std", std)
-        self.height, self.width = height, width
+        super().__init__(model, height, width)
         padded_h, padded_w = padded_size(model, height, width)
         self.pad = (0, padded_w - width, 0, padded_h - height)  # left, right, top, bottom
         if callable(getattr(model, "points_outputs", None)):
@@ -188,17 +186,9 @@ class PointsRawGraph(torch.nn.Module):
             )
 
     def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        x = torch.nn.functional.pad((images - self.mean) / self.std, self.pad)
+        x = torch.nn.functional.pad(self.normalise(images), self.pad)
         boxes, scores, _ = self.points_outputs(x)
-        boxes = torch.stack(
-            [
-                boxes[:, 0].clamp(0, self.width),
-                boxes[:, 1].clamp(0, self.height),
-                boxes[:, 2].clamp(0, self.width),
-                boxes[:, 3].clamp(0, self.height),
-            ],
-            dim=1,
-        )
+        boxes = clip_boxes_to_image(boxes, (self.height, self.width))
         return boxes, scores
 
 

@@ -13,6 +13,7 @@ import numpy as np
 import torch
 import torch.utils.data
 
+from detservo.augment.mosaic import Tile, mosaic
 from detservo.datasets.canonical import Split
 from detservo.errors import DetservoError
 
@@ -107,8 +108,6 @@ class DetectionDataset(torch.utils.data.Dataset):
         sample = self._sample(index)
         image, boxes, labels = sample.image, sample.boxes, sample.labels
         if self._mosaic_now():
-            from detservo.augment.mosaic import Tile, mosaic
-
             rng = np.random.default_rng(pass_seed(self.seed, self.epoch, self.kind, index, 4))
             if rng.random() < self.mosaic.p:
                 others = rng.integers(0, len(self), 3)

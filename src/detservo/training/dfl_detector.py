@@ -46,7 +46,7 @@ import torch.nn.functional as F
 from torchvision.models import mobilenet_v3_large
 from torchvision.models._utils import IntermediateLayerGetter
 from torchvision.models.detection.transform import GeneralizedRCNNTransform
-from torchvision.ops import batched_nms, generalized_box_iou_loss
+from torchvision.ops import batched_nms, clip_boxes_to_image, generalized_box_iou_loss
 
 from detservo.training import dfl_losses
 from detservo.training.task_aligned import assign
@@ -240,16 +240,7 @@ class DflDetector(torch.nn.Module):
             keep = keep[top]
             point, label = keep // cls.shape[-1], keep % cls.shape[-1]
             dist = dfl_losses.expected_distances(reg[b, point], self.reg_max) * stride
-            box = dfl_losses.distances_to_boxes(pts[point], dist)
-            box = torch.stack(
-                [
-                    box[:, 0].clamp(0, w),
-                    box[:, 1].clamp(0, h),
-                    box[:, 2].clamp(0, w),
-                    box[:, 3].clamp(0, h),
-                ],
-                dim=1,
-            )
+            box = clip_boxes_to_image(dfl_losses.distances_to_boxes(pts[point], dist), (h, w))
             all_boxes.append(box)
             all_scores.append(scores[keep])
             all_labels.append(label)
