@@ -2,7 +2,9 @@
 task-aligned assignment on a hand-built grid, its input and levels, and that it learns."""
 
 import math
+from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from torchvision.ops import box_iou
@@ -222,3 +224,31 @@ def test_it_learns_a_box_it_is_shown():
         det = model([image])[0]
     assert int(det["labels"][0]) == 2
     assert float(box_iou(det["boxes"][:1], target["boxes"])[0, 0]) > 0.7
+
+
+# the tiny-box study (studies/tiny_reach.py) is a script, not a module of the package
+_REACH = Path(__file__).resolve().parents[2] / "studies" / "tiny_reach.py"
+
+
+def _reach_study():
+    import importlib.util
+    import sys
+
+    spec = importlib.util.spec_from_file_location("tiny_reach", _REACH)
+    module = sys.modules.setdefault("tiny_reach", importlib.util.module_from_spec(spec))
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_tiny_reach_ceiling_is_the_hull_iou_by_hand():
+    """Stride-8 centres lie at 4, 12, 20, ... px. [1, 1, 5, 5] holds (4, 4): it may train
+    a point whose distances reach every edge. [5, 5, 7, 7] (2 x 2) holds none; its nearest
+    centre is (4, 4), and the best box containing (4, 4) and the box is [4, 4, 7, 7]:
+    IoU* = 4 / 9. [13, 5, 19, 11] (6 x 6) lies between the centres 12 and 20 in x; the
+    four around it are all 4 px (Chebyshev) from its centre and the first in row-major
+    order, (12, 4), trains it: hull [12, 4, 19, 11], 49 px^2, IoU* = 36 / 49."""
+    study = _reach_study()
+    boxes = np.array([[1, 1, 5, 5], [5, 5, 7, 7], [13, 5, 19, 11]], dtype=np.float64)
+    held, ceiling = study.point_reach(boxes, 64, 64)
+    assert held.tolist() == [True, False, False]
+    np.testing.assert_allclose(ceiling, [1.0, 4 / 9, 36 / 49])
