@@ -34,11 +34,15 @@ from detservo.resources import shipped
 from detservo.scene.effects import EffectsConfig, apply_effects
 from detservo.scene.labels import compute_labels
 from detservo.scene.layout import Layout, load_layout
+from detservo.scene.randomized import RANDOMIZED_CLASSES, RandomizeConfig, sample_randomized_scene
 from detservo.scene.render import render
 from detservo.scene.sampling import SceneConfig, ViewConfig, sample_scene
+from detservo.scene.surfaces import load_photos
 from detservo.scene.world import LABEL_CLASSES
 
 DEFAULT_CONFIG = shipped("datasets") / "rcll-synth.yaml"
+SHIPPED_CONFIGS = ("rcll-synth", "randomized-synth")
+"""Config names ``--config`` accepts besides paths (``resources/datasets/NAME.yaml``)."""
 
 
 @dataclass(frozen=True)
@@ -57,7 +61,9 @@ class CameraConfig:
 
 @dataclass(frozen=True)
 class SynthConfig:
-    """The generator config (the shipped ``rcll-synth.yaml``; strict keys)."""
+    """The generator config (the shipped ``rcll-synth.yaml`` and ``randomized-synth.yaml``;
+    strict keys). ``randomize``: the randomized world of :mod:`detservo.scene.randomized`
+    (its labelled classes then add the generic shapes); absent, the RCLL world."""
 
     name: str = "rcll-synth"
     spec: Path = Path("rcll.yaml")
@@ -71,6 +77,12 @@ class SynthConfig:
     view: ViewConfig = field(default_factory=ViewConfig)
     scene: SceneConfig = field(default_factory=SceneConfig)
     effects: EffectsConfig = field(default_factory=EffectsConfig)
+    randomize: RandomizeConfig | None = None
+
+    @property
+    def classes(self) -> tuple[str, ...]:
+        """The labelled classes, in class-id order."""
+        return RANDOMIZED_CLASSES if self.randomize is not None else LABEL_CLASSES
 
     def __post_init__(self):
         if not self.layouts:
@@ -91,8 +103,18 @@ class SynthConfig:
 
 def load_synth_config(path: str | Path | None = None) -> tuple[SynthConfig, Path]:
     """The config and the folder its relative paths start from (default: the shipped file)."""
-    path = Path(path) if path is not None else DEFAULT_CONFIG
+    path = resolve_synth_config(path)
     return load_config(SynthConfig, path), path.resolve().parent
+
+
+def resolve_synth_config(source: str | Path | None) -> Path:
+    """The config file: a path, or a shipped name (:data:`SHIPPED_CONFIGS`) without suffix."""
+    if source is None:
+        return DEFAULT_CONFIG
+    path = Path(source)
+    if not path.suffix and not path.exists() and str(source) in SHIPPED_CONFIGS:
+        return shipped("datasets") / f"{source}.yaml"
+    return path
 
 
 def split_assignment(n: int, seed: int, fractions: dict[str, float]) -> list[str]:
@@ -113,6 +135,8 @@ def split_assignment(n: int, seed: int, fractions: dict[str, float]) -> list[str
 class SynthImage:
     index: int
     jpeg: bytes
+    width: int
+    height: int
     record_extra: dict[str, Any]
     boxes: np.ndarray
     labels: np.ndarray
@@ -122,18 +146,36 @@ class SynthImage:
 class ImageMaker:
     """Renders image ``index`` of a run (a picklable job for worker processes)."""
 
-    def __init__(self, cfg: SynthConfig, layouts: list[Layout], seed: int):
+    def __init__(
+        self,
+        cfg: SynthConfig,
+        layouts: list[Layout],
+        seed: int,
+        photos: np.ndarray | None = None,
+    ):
         self.cfg = cfg
         self.layouts = layouts
         self.seed = seed
         self.camera = cfg.camera.camera()
+        self.photos = photos  # the photo bank of a randomized config's textures folder
+
+    def scene(self, index: int):
+        """Image ``index``'s generator, scene, render and labels (before the camera effects)."""
+        cfg = self.cfg
+        rng = np.random.default_rng(np.random.SeedSequence([self.seed, index]))
+        if cfg.randomize is not None:
+            scene = sample_randomized_scene(
+                rng, self.layouts, cfg.scene, cfg.view, cfg.randomize, self.photos
+            )
+        else:
+            scene = sample_scene(rng, self.layouts, self.camera, cfg.scene, cfg.view)
+        result = render(scene.world, scene.camera, scene.settings)
+        labels = compute_labels(result, scene.world, cfg.min_visibility)
+        return rng, scene, result, labels
 
     def __call__(self, index: int) -> SynthImage:
         cfg = self.cfg
-        rng = np.random.default_rng(np.random.SeedSequence([self.seed, index]))
-        scene = sample_scene(rng, self.layouts, self.camera, cfg.scene, cfg.view)
-        result = render(scene.world, scene.camera, scene.settings)
-        labels = compute_labels(result, scene.world, cfg.min_visibility)
+        rng, scene, result, labels = self.scene(index)
         rgb = apply_effects(result.rgb, rng, cfg.effects)
         ok, buf = cv2.imencode(
             ".jpg",
@@ -157,7 +199,10 @@ class ImageMaker:
         ]
         boxes = np.array([lab.box for lab in labels], dtype=float).reshape(-1, 4)
         classes = np.array([lab.class_id for lab in labels], dtype=np.int64)
-        return SynthImage(index, buf.tobytes(), record, boxes, classes, extras)
+        cam = scene.camera
+        return SynthImage(
+            index, buf.tobytes(), cam.width, cam.height, record, boxes, classes, extras
+        )
 
 
 _worker_maker: ImageMaker | None = None
@@ -196,16 +241,16 @@ def synthesize(
         raise DetservoError(f"--n must be >= 1, got {n}")
     if workers < 1:
         raise DetservoError(f"--workers must be >= 1, got {workers}")
-    check_not_in_place(out, [config])
+    check_not_in_place(out, [resolve_synth_config(config)])
     cfg, base = load_synth_config(config)
     if split is not None:
         if not split or "/" in split or split.startswith("."):
             raise DetservoError(f"--split must be a plain split name, got {split!r}")
         cfg = dataclasses.replace(cfg, splits={split: 1.0})
     spec = DatasetSpec.load(_resolve(base, cfg.spec))
-    if tuple(spec.names) != LABEL_CLASSES:
+    if tuple(spec.names) != cfg.classes:
         raise ConfigError(
-            f"the synthetic generator labels {', '.join(LABEL_CLASSES)} in that order; "
+            f"the synthetic generator labels {', '.join(cfg.classes)} in that order; "
             f"the spec has {', '.join(spec.names)}",
             where=_resolve(base, cfg.spec),
         )
@@ -214,6 +259,9 @@ def synthesize(
         out, [_resolve(base, cfg.spec), *(s for s in layout_sources if isinstance(s, Path))]
     )
     layouts = [load_layout(source) for source in layout_sources]
+    photos = None
+    if cfg.randomize is not None and cfg.randomize.textures.folder is not None:
+        photos = load_photos(_resolve(base, cfg.randomize.textures.folder))
     spec = DatasetSpec(
         name or Path(out).name,
         spec.classes,
@@ -226,10 +274,10 @@ def synthesize(
             + (f" --name {name}" if name else ""),
             "seed": seed,
             "n": n,
-            "config": to_dict(cfg),
+            "config": _config_record(cfg),
         },
     )
-    maker = ImageMaker(cfg, layouts, seed)
+    maker = ImageMaker(cfg, layouts, seed, photos)
     split_of = split_assignment(n, seed, cfg.splits)
     counts = {name: 0 for name in cfg.splits}
     n_boxes = 0
@@ -243,8 +291,8 @@ def synthesize(
             writer.add_image(
                 split,
                 file_name,
-                cfg.camera.width,
-                cfg.camera.height,
+                item.width,
+                item.height,
                 item.boxes,
                 item.labels,
                 record_extra=item.record_extra,
@@ -253,6 +301,14 @@ def synthesize(
             counts[split] += 1
             n_boxes += len(item.labels)
     return {"out": str(out), "images": n, "boxes": n_boxes, "splits": counts}
+
+
+def _config_record(cfg: SynthConfig) -> dict[str, Any]:
+    """The config as provenance; an RCLL config (no ``randomize``) as it reads."""
+    record = to_dict(cfg)
+    if record.get("randomize") is None:
+        record.pop("randomize", None)
+    return record
 
 
 def _images(maker: ImageMaker, n: int, workers: int, progress: bool):

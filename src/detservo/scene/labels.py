@@ -1,6 +1,7 @@
 """Detection labels from a rendered instance buffer.
 
-For each labelled object (kinds workpiece, conveyor, slide) seen in a render:
+For each labelled object (the world's ``label_classes``: workpiece, conveyor, slide,
+and in a randomized world the generic shapes too) seen in a render:
 
 - ``box``: the tight box of its visible pixels, xyxy in the camera model's pixel
   coordinates (pixel centres at integers): [u_min, v_min, u_max, v_max] are the
@@ -91,7 +92,9 @@ def compute_labels(
         if c1 - c0 < min_size or r1 - r0 < min_size:
             continue
         box = np.array([c0, r0, c1, r1], dtype=float)
-        labels.append(Label(inst, obj.class_id, box, float(visibility), truncated, visible, obj))
+        labels.append(
+            Label(inst, world.class_id(obj), box, float(visibility), truncated, visible, obj)
+        )
     return labels
 
 

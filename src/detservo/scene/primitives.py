@@ -14,6 +14,14 @@ primitive's bottom face, z up (the object frame of the synthetic annotations), a
 - :class:`Plate`: a one-sided rectangle x in [-sx/2, sx/2], y in [-sy/2, sy/2] at
   z = 0, seen from +z, optionally textured: texture column = (x/sx + 1/2) W,
   row = (1/2 - y/sy) H.
+- :class:`Sphere`: |x - (0, 0, r)| <= r (resting on its frame's origin). Tessellated
+  per view like the cylinder: latitude rings about the axis towards the camera, the
+  outermost ring on the tangent circle (angle acos(r / d) from that axis, d the
+  centre's distance), so the outline's vertices lie on the true silhouette.
+
+Any primitive may carry a ``surface`` (a :class:`detservo.scene.surfaces.Surface`,
+a procedural or photo texture in the primitive's own frame); without one it is
+drawn in its flat ``colour``.
 
 :func:`faces_of` turns a primitive into the faces that face the camera, as
 ``Face`` records holding world-frame vertices and the outward unit normal.
@@ -48,6 +56,7 @@ class Box:
     colour: tuple[float, float, float]
     instance: int = 0
     _vertices: np.ndarray | None = field(default=None, repr=False)
+    surface: object | None = field(default=None, repr=False)
 
     def vertices(self) -> np.ndarray:
         """The 8 corners in world coordinates, (8, 3): bottom ring then top ring."""
@@ -79,6 +88,7 @@ class Cylinder:
     colour: tuple[float, float, float]
     instance: int = 0
     segments: int = 20  # at most this many mantle segments over the visible half
+    surface: object | None = field(default=None, repr=False)
 
 
 @dataclass
@@ -90,6 +100,7 @@ class Plate:
     colour: tuple[float, float, float]
     instance: int = 0
     texture: np.ndarray | None = field(default=None, repr=False)
+    surface: object | None = field(default=None, repr=False)
 
     def corners(self) -> np.ndarray:
         """World corners (4, 3) in texture order: top-left, top-right, bottom-right, bottom-left."""
@@ -100,7 +111,23 @@ class Plate:
         return local @ self.T_world[:3, :3].T + self.T_world[:3, 3]
 
 
-Primitive = Box | Cylinder | Plate
+@dataclass
+class Sphere:
+    """A sphere of radius ``radius`` (m) resting on its frame's origin (centre at z = r)."""
+
+    T_world: np.ndarray
+    radius: float
+    colour: tuple[float, float, float]
+    instance: int = 0
+    segments: int = 32  # at most this many longitudes round the visible cap
+    surface: object | None = field(default=None, repr=False)
+
+    @property
+    def centre(self) -> np.ndarray:
+        return self.T_world[:3, 3] + self.radius * self.T_world[:3, 2]
+
+
+Primitive = Box | Cylinder | Plate | Sphere
 
 
 @dataclass
@@ -124,6 +151,12 @@ def faces_of(prim: Primitive, eye: np.ndarray, focal: float | None = None) -> li
         return _box_faces(prim, eye)
     if isinstance(prim, Cylinder):
         return _cylinder_faces(prim, eye, focal)
+    if isinstance(prim, Sphere):
+        return [
+            Face(P[k], n[k], prim.colour, prim.instance)
+            for P, n in sphere_geometry(prim, eye, focal)
+            for k in range(len(P))
+        ]
     if isinstance(prim, Plate):
         n = prim.T_world[:3, 2]
         if float(n @ (eye - prim.T_world[:3, 3])) <= 0:
@@ -155,13 +188,18 @@ def _mantle_segments(cyl: Cylinder, distance: float, focal: float | None) -> int
     and a chord over dphi deviates by r_px (1 - cos(dphi/2)); the count keeps that
     under :data:`SAGITTA_PX`.
     """
+    return _segments(cyl.radius, cyl.segments, distance, focal)
+
+
+def _segments(radius: float, most: int, distance: float, focal: float | None) -> int:
+    """Chords over half a turn of a circle of ``radius`` at ``distance`` (see above)."""
     if focal is None:
-        return max(2, int(cyl.segments))
-    r_px = focal * cyl.radius / max(distance, 1e-6)
+        return max(2, int(most))
+    r_px = focal * radius / max(distance, 1e-6)
     if r_px <= SAGITTA_PX:
         return 2
     half_step = math.acos(max(-1.0, 1.0 - SAGITTA_PX / r_px))
-    return int(min(max(2, cyl.segments), max(2, math.ceil(math.pi / (2.0 * half_step)))))
+    return int(min(max(2, most), max(2, math.ceil(math.pi / (2.0 * half_step)))))
 
 
 _STEPS = np.arange(256, dtype=float)
@@ -226,6 +264,52 @@ def _cylinder_faces(cyl: Cylinder, eye: np.ndarray, focal: float | None = None) 
     return faces
 
 
+def sphere_geometry(
+    sph: Sphere, eye: np.ndarray, focal: float | None = None
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The camera-facing faces of a sphere (world frame), one batch per latitude ring:
+    polygons (m, k, 3) and their outward plane normals (m, 3).
+
+    With w the unit vector from the centre c towards the eye at distance d > r, the
+    visible cap is the set of points c + r (sin(theta) (cos(phi) a + sin(phi) b)
+    + cos(theta) w) with theta <= alpha = acos(r / d), (a, b, w) orthonormal. Rings
+    at theta_j = alpha j / n_r (j = 0 the pole) and m longitudes give a triangle fan
+    round the pole and isosceles trapezoids (planar) between rings; the last ring
+    is the tangent circle, whose image is the outline. m follows the cylinder's
+    sagitta rule (twice its half-turn count). Nothing when the eye is inside.
+    """
+    c = sph.centre
+    e = eye - c
+    d = float(np.linalg.norm(e))
+    r = sph.radius
+    if d <= r * (1 + 1e-9):
+        return []
+    w = e / d
+    helper = np.array([1.0, 0.0, 0.0]) if abs(w[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    a = np.cross(w, helper)
+    a /= np.linalg.norm(a)
+    b = np.cross(w, a)
+    alpha = math.acos(r / d)
+    m = 2 * _segments(r, max(2, sph.segments // 2), d, focal)
+    n_r = max(2, min(12, math.ceil(m * alpha / (2 * math.pi)) + 1))
+    theta = alpha * np.arange(n_r + 1) / n_r
+    phi = 2 * math.pi * np.arange(m) / m
+    ring_dir = np.cos(phi)[:, None] * a + np.sin(phi)[:, None] * b  # (m, 3)
+    rings = c + r * (np.sin(theta)[:, None, None] * ring_dir + np.cos(theta)[:, None, None] * w)
+    nxt = np.roll(np.arange(m), -1)
+    out = []
+    for j in range(n_r):
+        if j == 0:
+            P = np.stack([np.broadcast_to(rings[0, 0], (m, 3)), rings[1], rings[1, nxt]], axis=1)
+        else:
+            P = np.stack([rings[j], rings[j + 1], rings[j + 1, nxt], rings[j, nxt]], axis=1)
+        n = np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        n *= np.sign(np.einsum("ij,ij->i", n, P.mean(axis=1) - c))[:, None]
+        out.append((P, n))
+    return out
+
+
 def primitive_points(prim: Primitive) -> np.ndarray:
     """Bounding points of a primitive in world coordinates (for culling; cached)."""
     cached = getattr(prim, "_bounds", None)
@@ -241,6 +325,10 @@ def _bounding_points(prim: Primitive) -> np.ndarray:
         return prim.vertices()
     if isinstance(prim, Plate):
         return prim.corners()
+    if isinstance(prim, Sphere):
+        r = prim.radius
+        local = np.array([[x, y, z] for x in (-r, r) for y in (-r, r) for z in (0.0, 2 * r)])
+        return local @ prim.T_world[:3, :3].T + prim.T_world[:3, 3]
     r, h = prim.radius, prim.height
     local = np.array([[x, y, z] for x in (-r, r) for y in (-r, r) for z in (0.0, h)])
     return local @ prim.T_world[:3, :3].T + prim.T_world[:3, 3]

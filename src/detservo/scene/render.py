@@ -16,6 +16,16 @@ colours by a palette of shaded face colours
 frame). Textured plates are warped into their pixels by a homography. Pixels where
 nothing was hit show the settings' background image (or colour).
 
+Settings with ``lights`` (a tuple of (direction, RGB colour) pairs), or a world whose
+primitives carry a ``surface``, are shaded per pixel instead:
+
+    colour = albedo(p) * (ambient * ambient_colour + sum_k c_k max(0, n . l_k))
+
+with the shade per face (RGB, the lights' colours c_k) and the albedo per pixel:
+the face's colour, or its primitive's surface texture at the pixel's surface point p
+(back-projected from the depth buffer; :mod:`detservo.scene.surfaces`). Without
+``lights`` the one ``light`` has colour (1 - ambient) (1, 1, 1), the formula above.
+
 A camera with distortion is rendered as a larger pinhole image (same fx, fy) that
 covers the distorted field of view, then resampled with the distortion map
 (``cv2.remap``; nearest-neighbour for depth and ids).
@@ -23,7 +33,7 @@ covers the distorted field of view, then resampled with the distortion map
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import cv2
@@ -35,21 +45,32 @@ from detservo.scene.primitives import (
     BOX_NORMALS,
     Box,
     Cylinder,
+    Sphere,
     cylinder_geometry,
     faces_of,
     primitive_points,
+    sphere_geometry,
 )
 from detservo.scene.raster import NEAR, ZBuffer
+from detservo.scene.surfaces import MAPPINGS, surface_albedo, texture_coordinates
 from detservo.scene.world import World
 
 
 @dataclass
 class RenderSettings:
-    """Lighting and background. ``light``: direction towards the light (world, any length)."""
+    """Lighting and background. ``light``: direction towards the light (world, any length).
+
+    ``lights``: ((direction, RGB colour), ...) replacing ``light`` when given;
+    ``ambient_colour`` tints the ambient term; ``photos``: the photo bank (P, S, S, 3)
+    uint8 of photo surfaces (module doc).
+    """
 
     light: tuple[float, float, float] = (0.35, 0.25, 0.9)
     ambient: float = 0.45
     background: np.ndarray | tuple[int, int, int] = (70, 70, 75)  # RGB image (H, W, 3) or colour
+    lights: tuple = ()
+    ambient_colour: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    photos: np.ndarray | None = field(default=None, repr=False)
 
 
 @dataclass
@@ -79,6 +100,8 @@ class _Compiled:
 
     def __init__(self, world: World):
         prims = world.primitives
+        self.surfaces: list = []  # surface k + 1 belongs to self.surface_prims[k]
+        self.surface_prims: list = []
         boxes = [p for p in prims if isinstance(p, Box)]
         self.others = [p for p in prims if not isinstance(p, Box)]
         self.n_boxes = len(boxes)
@@ -90,10 +113,12 @@ class _Compiled:
             self.box_offsets = np.einsum("bfi,bfi->bf", self.box_normals, self.box_faces[:, :, 0])
             self.box_colours = np.array([b.colour for b in boxes], dtype=float)
             self.box_instance_array = np.array([b.instance for b in boxes], dtype=np.int64)
+            self.box_surface = np.array([self._surface_id(b) for b in boxes], dtype=np.int64)
             centres = V.mean(axis=1)
             radii = np.linalg.norm(V - centres[:, None], axis=2).max(axis=1)
         else:
             centres, radii = np.zeros((0, 3)), np.zeros(0)
+        self.other_surface = [self._surface_id(p) for p in self.others]
         oc, orad = [], []
         for p in self.others:
             pts = primitive_points(p)
@@ -103,6 +128,28 @@ class _Compiled:
         self.centres = np.concatenate([centres, np.array(oc).reshape(-1, 3)])
         self.radii = np.concatenate([radii, np.array(orad)])
         self.version = world.version
+        self.surface_frames = np.stack(
+            [np.eye(4)] + [p.T_world for p in self.surface_prims]
+        )  # (S + 1, 4, 4); row 0: no surface
+        self.surface_mapping = np.array([0] + [_mapping(p) for p in self.surface_prims])
+        self.surface_radius = np.array(
+            [0.0] + [float(getattr(p, "radius", 0.0)) for p in self.surface_prims]
+        )
+
+    def _surface_id(self, prim) -> int:
+        if getattr(prim, "surface", None) is None:
+            return 0
+        self.surfaces.append(prim.surface)
+        self.surface_prims.append(prim)
+        return len(self.surfaces)
+
+
+def _mapping(prim) -> int:
+    if isinstance(prim, Sphere):
+        return MAPPINGS.index("spherical")
+    if isinstance(prim, Cylinder):
+        return MAPPINGS.index("cylindrical")
+    return MAPPINGS.index("planar")
 
 
 def _compiled(world: World) -> _Compiled:
@@ -142,24 +189,39 @@ def _render_pinhole(world, camera, settings, width, height, cx, cy, offset) -> R
     visible = _visible_spheres(
         comp.centres @ R.T + t, comp.radii, width, height, camera.fx, camera.fy, cx, cy
     )
+    per_pixel = bool(settings.lights) or bool(comp.surfaces)
+    # per face, for per-pixel shading: world normal, albedo, surface id (row 0: background)
+    face_normals = [np.zeros((1, 3))]
+    face_albedo = [np.asarray(colours[0], float).reshape(1, 3)]
+    face_surface = [np.zeros(1, np.int64)]
 
-    def emit(P, n_cam, colour, instance):
+    def record(normals_w, albedo, surface):
+        if per_pixel:
+            normals_w = np.asarray(normals_w, float).reshape(-1, 3)
+            k = len(normals_w)
+            face_normals.append(normals_w)
+            face_albedo.append(np.broadcast_to(np.asarray(albedo, float), (k, 3)))
+            face_surface.append(np.broadcast_to(np.asarray(surface, np.int64), (k,)))
+
+    def emit(P, n_cam, colour, instance, n_world=None, albedo=None, surface=0):
         fid = len(colours)
         uv = zb.draw(P, n_cam, fid)
         if uv is None:
             return None, fid
         colours.append(colour)
         instances.append(instance)
+        record(n_world, albedo, surface)
         if instance in labelled:
             hull_points.setdefault(instance, []).append(uv)
         return uv, fid
 
-    def emit_batch(P, n_cam, cols, insts):
+    def emit_batch(P, n_cam, cols, insts, n_world=None, albedo=None, surface=0):
         """Draw k faces of m vertices each, colours (k, 3), instance ids (k,)."""
         first = len(colours)
         uvs = zb.draw_batch(P, n_cam, first)
         colours.extend(cols)
         instances.extend(insts)
+        record(n_world, albedo, surface)
         for uv, inst in zip(uvs, insts, strict=True):
             if uv is not None and inst in labelled:
                 hull_points.setdefault(inst, []).append(uv)
@@ -178,9 +240,27 @@ def _render_pinhole(world, camera, settings, width, height, cx, cy, offset) -> R
                 normals[jb, kf] @ R.T,
                 shade[:, None] * comp.box_colours[boxes],
                 comp.box_instance_array[boxes].tolist(),
+                normals[jb, kf],
+                comp.box_colours[boxes],
+                comp.box_surface[boxes],
             )
     for i in np.flatnonzero(visible[nb:]):
         prim = comp.others[i]
+        sid = comp.other_surface[i]
+        if isinstance(prim, Sphere):
+            colour = np.asarray(prim.colour)
+            for quads, normals in sphere_geometry(prim, eye, camera.fx):
+                shades = ambient + (1.0 - ambient) * np.maximum(0.0, normals @ light)
+                emit_batch(
+                    quads @ R.T + t,
+                    normals @ R.T,
+                    shades[:, None] * colour,
+                    [prim.instance] * len(quads),
+                    normals,
+                    colour,
+                    sid,
+                )
+            continue
         if isinstance(prim, Cylinder):
             quads, normals, cap, cap_normal = cylinder_geometry(prim, eye, camera.fx)
             colour = np.asarray(prim.colour)
@@ -191,15 +271,34 @@ def _render_pinhole(world, camera, settings, width, height, cx, cy, offset) -> R
                     normals @ R.T,
                     shades[:, None] * colour,
                     [prim.instance] * len(quads),
+                    normals,
+                    colour,
+                    sid,
                 )
             if cap is not None:
                 sh = ambient + (1.0 - ambient) * max(0.0, float(cap_normal @ light))
-                emit(cap @ R.T + t, R @ cap_normal, sh * colour, prim.instance)
+                emit(
+                    cap @ R.T + t,
+                    R @ cap_normal,
+                    sh * colour,
+                    prim.instance,
+                    cap_normal,
+                    colour,
+                    sid,
+                )
             continue
         for face in faces_of(prim, eye, camera.fx):
             P = face.vertices @ R.T + t
             sh = ambient + (1.0 - ambient) * max(0.0, float(face.normal @ light))
-            uv, fid = emit(P, R @ face.normal, sh * np.asarray(face.colour), face.instance)
+            uv, fid = emit(
+                P,
+                R @ face.normal,
+                sh * np.asarray(face.colour),
+                face.instance,
+                face.normal,
+                face.colour,
+                0 if face.texture is not None else sid,
+            )
             if (
                 uv is not None
                 and face.texture is not None
@@ -207,10 +306,25 @@ def _render_pinhole(world, camera, settings, width, height, cx, cy, offset) -> R
                 and P[:, 2].min() >= NEAR
             ):
                 textured.append((fid, uv, sh, face.texture))
-    palette = np.zeros((len(colours), 4), np.uint8)
-    palette[:, :3] = np.clip(np.round(np.asarray(colours) * 255.0), 0, 255)
-    rgba = np.take(palette.view(np.uint32).reshape(-1), zb.face_id, mode="clip")
-    rgb = cv2.cvtColor(rgba.view(np.uint8).reshape(height, width, 4), cv2.COLOR_RGBA2RGB)
+    if per_pixel:
+        shades = face_shades(np.concatenate(face_normals), settings)
+        shades[0] = 1.0
+        rgb = _shade_pixels(
+            zb,
+            camera.T_world_camera,
+            shades,
+            np.concatenate(face_albedo),
+            np.concatenate(face_surface),
+            np.concatenate(face_normals),
+            comp,
+            settings.photos,
+        )
+        textured = [(fid, uv, shades[fid].astype(np.float32), tex) for fid, uv, _, tex in textured]
+    else:
+        palette = np.zeros((len(colours), 4), np.uint8)
+        palette[:, :3] = np.clip(np.round(np.asarray(colours) * 255.0), 0, 255)
+        rgba = np.take(palette.view(np.uint32).reshape(-1), zb.face_id, mode="clip")
+        rgb = cv2.cvtColor(rgba.view(np.uint8).reshape(height, width, 4), cv2.COLOR_RGBA2RGB)
     for fid, uv, shade_f, tex in textured:
         _apply_texture(rgb, zb.face_id, fid, uv, shade_f, tex)
     if bg_image:
@@ -221,6 +335,45 @@ def _render_pinhole(world, camera, settings, width, height, cx, cy, offset) -> R
     inst = np.take(np.asarray(instances, dtype=np.int32), zb.face_id, mode="clip")
     silhouettes = {i: np.concatenate(pts, axis=0) for i, pts in hull_points.items()}
     return RenderResult(rgb, zb.depth(), inst, camera, silhouettes, inst, offset)
+
+
+def face_shades(normals: np.ndarray, settings: RenderSettings) -> np.ndarray:
+    """RGB shade factors (k, 3) of faces with world normals ``normals`` (k, 3):
+    ambient * ambient_colour + sum_k c_k max(0, n . l_k) (module doc)."""
+    ambient = float(settings.ambient)
+    lights = settings.lights or ((settings.light, (1.0 - ambient,) * 3),)
+    out = np.broadcast_to(ambient * np.asarray(settings.ambient_colour, float), normals.shape)
+    out = out.copy()
+    for direction, colour in lights:
+        d = np.asarray(direction, float)
+        d = d / np.linalg.norm(d)
+        out += np.maximum(0.0, normals @ d)[:, None] * np.asarray(colour, float)
+    return out
+
+
+def _shade_pixels(zb, T_world_camera, shades, albedo, surface, normals, comp, photos):
+    """RGB uint8 of the z-buffer: albedo (the face's, or its surface's texture at the
+    back-projected pixel) times the face's shade (module doc)."""
+    fid = zb.face_id
+    h, w = fid.shape
+    alb = albedo.astype(np.float32)[fid].reshape(-1, 3)
+    sid = surface[fid].reshape(-1)
+    idx = np.flatnonzero(sid)
+    if len(idx):
+        v, u = np.divmod(idx, w)
+        z = 1.0 / zb.inv_depth.reshape(-1)[idx].astype(np.float64)
+        X_cam = np.stack([(u - zb.cx) / zb.fx * z, (v - zb.cy) / zb.fy * z, z], axis=1)
+        X = X_cam @ T_world_camera[:3, :3].T + T_world_camera[:3, 3]
+        s_id = sid[idx]
+        frames = comp.surface_frames[s_id]  # (N, 4, 4) T_world_primitive
+        p_local = np.einsum("nji,nj->ni", frames[:, :3, :3], X - frames[:, :3, 3])
+        n_local = np.einsum("nji,nj->ni", frames[:, :3, :3], normals[fid.reshape(-1)[idx]])
+        s, t = texture_coordinates(
+            p_local, n_local, comp.surface_mapping[s_id], comp.surface_radius[s_id]
+        )
+        alb[idx] = surface_albedo(comp.surfaces, s_id - 1, s, t, photos)
+    out = alb * shades.astype(np.float32)[fid].reshape(-1, 3) * np.float32(255.0)
+    return np.clip(out + np.float32(0.5), 0, 255).astype(np.uint8).reshape(h, w, 3)
 
 
 def _apply_texture(rgb, face_id, fid, uv, shade, tex) -> None:
@@ -267,7 +420,7 @@ def _render_distorted(world, camera, settings) -> RenderResult:
     )
     bg = settings.background
     if isinstance(bg, np.ndarray):
-        settings = RenderSettings(settings.light, settings.ambient, cv2.resize(bg, (cw, ch)))
+        settings = replace(settings, background=cv2.resize(bg, (cw, ch)))
     canvas = _render_pinhole(
         world, camera, settings, cw, ch, camera.cx + ox, camera.cy + oy, (ox, oy)
     )

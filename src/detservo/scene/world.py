@@ -110,7 +110,8 @@ class SceneObject:
 class World:
     """Scene objects by instance id plus the flat primitive list the renderer draws."""
 
-    def __init__(self):
+    def __init__(self, label_classes: tuple[str, ...] = LABEL_CLASSES):
+        self.label_classes = tuple(label_classes)  # labelled kinds, in class-id order
         self.objects: dict[int, SceneObject] = {}
         self.primitives: list[Primitive] = []
         self.version = 0  # bumped on every change; the renderer's cached arrays follow it
@@ -153,7 +154,11 @@ class World:
         self.version += 1
 
     def labelled_instances(self) -> set[int]:
-        return {i for i, o in self.objects.items() if o.kind in LABEL_CLASSES}
+        return {i for i, o in self.objects.items() if o.kind in self.label_classes}
+
+    def class_id(self, obj: SceneObject) -> int:
+        """The class id of a labelled object: its kind's index in ``label_classes``."""
+        return self.label_classes.index(obj.kind)
 
     def of_kind(self, kind: str) -> list[SceneObject]:
         return [o for o in self.objects.values() if o.kind == kind]
