@@ -421,7 +421,11 @@ def data_synth(
     n: Annotated[int, typer.Option("--n", help="Number of images (split train/val/test).")] = 4000,
     seed: Annotated[int, typer.Option(help="Random seed (same seed, same bytes).")] = 0,
     config: Annotated[
-        Path | None, typer.Option(help="Generator config (default: the shipped rcll-synth.yaml).")
+        Path | None,
+        typer.Option(
+            help="Generator config: a YAML path or a shipped name, rcll-synth (the default) "
+            "or randomized-synth (a randomized world with generic shapes)."
+        ),
     ] = None,
     workers: Annotated[int, typer.Option(help="Worker processes.")] = 2,
     overwrite: Annotated[bool, typer.Option(help="Replace OUT if it exists.")] = False,
@@ -435,7 +439,9 @@ def data_synth(
         str | None, typer.Option(help="Dataset name (default: OUT's folder name).")
     ] = None,
 ):
-    """Render a synthetic RCLL dataset (workpiece, conveyor, slide) with ground truth.
+    """Render a synthetic RCLL dataset (workpiece, conveyor, slide) with ground truth;
+    with --config randomized-synth, a randomized world that also labels ball, box,
+    cylinder, post and person.
 
     Example: `detservo data synth --out datasets/rcll-synth --n 4000 --seed 0`
     """

@@ -175,3 +175,14 @@ def test_radial_distortion_check_refuses_lenses_that_fold_back():
     assert radial_distortion_ok(-0.2, 0.02, 0.8)
     assert not radial_distortion_ok(-0.2, 0.02, 1.0)  # the corner needs r_u > 1.6 r_d
     assert not radial_distortion_ok(-0.5, -0.2, 1.3)  # r_d peaks below the corner's radius
+
+
+def test_a_coarse_lens_map_stays_within_two_hundredths_of_a_pixel_of_the_exact_one():
+    from detservo.scene.render import _distortion_maps
+
+    args = (200, 152, 130.0, 130.0, 101.3, 74.2, (-0.3, 0.08, 0.0, 0.0, 0.0))
+    exact, coarse = _distortion_maps(*args), _distortion_maps(*args, 2)
+    assert exact[2:] == coarse[2:]  # the same canvas
+    assert np.abs(exact[0] - coarse[0]).max() < 0.02
+    assert np.abs(exact[1] - coarse[1]).max() < 0.02
+    assert np.abs(exact[0] - coarse[0]).max() > 0  # it is an interpolation

@@ -7,8 +7,13 @@ number of workers. Images go to splits by a seeded permutation (``splits``
 fractions). The dataset is written through :class:`DatasetWriter`, so a failed or
 killed run leaves no dataset at ``--out``.
 
+``--config`` takes a path or a shipped name: ``rcll-synth`` (the default) or
+``randomized-synth`` (:mod:`detservo.scene.randomized`: the RCLL world plus generic
+labelled shapes, clutter, textures, lights, frames of several sizes and lenses; its
+spec ``randomized.yaml`` lists the RCLL classes, then ball, box, cylinder, post, person).
+
 Every image record carries ``camera`` (K, dist, T_world_camera) and ``synth``
-(seed, index, layout, target); every annotation ``object`` (T_world_object,
+(seed, index, layout, target; ``free_view`` in a randomized world); every annotation ``object`` (T_world_object,
 size), ``visibility`` and ``truncated`` (the canonical dataset contract of
 docs/ARCHITECTURE.md).
 """

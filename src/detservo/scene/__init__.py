@@ -12,7 +12,10 @@ Modules: :mod:`~detservo.scene.world` (machines, workpieces, field),
 :mod:`~detservo.scene.layout` (``resources/worlds/*.yaml``), :mod:`~detservo.scene.primitives`,
 :mod:`~detservo.scene.raster`, :mod:`~detservo.scene.render`, :mod:`~detservo.scene.labels`,
 :mod:`~detservo.scene.effects` (camera image effects), :mod:`~detservo.scene.sampling`
-(random scenes and gripper-camera views for ``detservo data synth``).
+(random scenes and gripper-camera views for ``detservo data synth``),
+:mod:`~detservo.scene.surfaces` (procedural and photo textures),
+:mod:`~detservo.scene.randomized` (the randomized world of ``--config randomized-synth``:
+generic labelled shapes, clutter, textures, lights, cameras).
 """
 
 from detservo.scene.labels import Label, compute_labels

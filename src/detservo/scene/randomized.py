@@ -254,6 +254,10 @@ def sample_intrinsics(rng: np.random.Generator, cfg: CameraRandomization) -> Cam
     return Camera(int(w), int(h), f, f, cx, cy, dist)
 
 
+DISTORTION_STEP = 2
+"""Grid step (px) of the lens map of a randomized camera (bilinear in between: under
+0.02 px off the exact map for the drawn lenses; labels follow the map used)."""
+
 MAX_UNDISTORTED_STRETCH = 1.6
 """Most an image corner's undistorted radius may exceed its distorted one (canvas size)."""
 
@@ -567,6 +571,7 @@ def sample_randomized_scene(
         lights=lights,
         ambient_colour=ambient_colour,
         photos=photos,
+        distortion_step=DISTORTION_STEP,
     )
     meta = {**scene.meta, "free_view": free}
     return SampledScene(world, cam, settings, meta)

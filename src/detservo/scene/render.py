@@ -28,7 +28,8 @@ the face's colour, or its primitive's surface texture at the pixel's surface poi
 
 A camera with distortion is rendered as a larger pinhole image (same fx, fy) that
 covers the distorted field of view, then resampled with the distortion map
-(``cv2.remap``; nearest-neighbour for depth and ids).
+(``cv2.remap``; nearest-neighbour for depth and ids, so labels taken from the ids
+stay the boxes of the distorted instance masks).
 """
 
 from __future__ import annotations
@@ -52,7 +53,7 @@ from detservo.scene.primitives import (
     sphere_geometry,
 )
 from detservo.scene.raster import NEAR, ZBuffer
-from detservo.scene.surfaces import MAPPINGS, surface_albedo, texture_coordinates
+from detservo.scene.surfaces import MAPPINGS, face_codes, surface_albedo, texture_coordinates
 from detservo.scene.world import World
 
 
@@ -62,7 +63,8 @@ class RenderSettings:
 
     ``lights``: ((direction, RGB colour), ...) replacing ``light`` when given;
     ``ambient_colour`` tints the ambient term; ``photos``: the photo bank (P, S, S, 3)
-    uint8 of photo surfaces (module doc).
+    uint8 of photo surfaces (module doc). ``distortion_step``: the lens map is computed
+    every that many pixels and interpolated bilinearly in between (1: at every pixel).
     """
 
     light: tuple[float, float, float] = (0.35, 0.25, 0.9)
@@ -71,6 +73,7 @@ class RenderSettings:
     lights: tuple = ()
     ambient_colour: tuple[float, float, float] = (1.0, 1.0, 1.0)
     photos: np.ndarray | None = field(default=None, repr=False)
+    distortion_step: int = 1
 
 
 @dataclass
@@ -353,27 +356,49 @@ def face_shades(normals: np.ndarray, settings: RenderSettings) -> np.ndarray:
 
 def _shade_pixels(zb, T_world_camera, shades, albedo, surface, normals, comp, photos):
     """RGB uint8 of the z-buffer: albedo (the face's, or its surface's texture at the
-    back-projected pixel) times the face's shade (module doc)."""
+    back-projected pixel) times the face's shade (module doc).
+
+    A textured face maps optical-frame points X to its primitive's frame by
+    p = A X + b, A = R_p^T R_wc, b = R_p^T (t_wc - o_p) (R_p, o_p the primitive's
+    pose, R_wc, t_wc the camera's); a pixel (u, v) of depth Z has
+    X = Z ((u - cx) / fx, (v - cy) / fy, 1).
+    """
     fid = zb.face_id
     h, w = fid.shape
-    alb = albedo.astype(np.float32)[fid].reshape(-1, 3)
-    sid = surface[fid].reshape(-1)
-    idx = np.flatnonzero(sid)
-    if len(idx):
-        v, u = np.divmod(idx, w)
-        z = 1.0 / zb.inv_depth.reshape(-1)[idx].astype(np.float64)
-        X_cam = np.stack([(u - zb.cx) / zb.fx * z, (v - zb.cy) / zb.fy * z, z], axis=1)
-        X = X_cam @ T_world_camera[:3, :3].T + T_world_camera[:3, 3]
-        s_id = sid[idx]
-        frames = comp.surface_frames[s_id]  # (N, 4, 4) T_world_primitive
-        p_local = np.einsum("nji,nj->ni", frames[:, :3, :3], X - frames[:, :3, 3])
-        n_local = np.einsum("nji,nj->ni", frames[:, :3, :3], normals[fid.reshape(-1)[idx]])
-        s, t = texture_coordinates(
-            p_local, n_local, comp.surface_mapping[s_id], comp.surface_radius[s_id]
-        )
-        alb[idx] = surface_albedo(comp.surfaces, s_id - 1, s, t, photos)
-    out = alb * shades.astype(np.float32)[fid].reshape(-1, 3) * np.float32(255.0)
-    return np.clip(out + np.float32(0.5), 0, 255).astype(np.uint8).reshape(h, w, 3)
+    palette = np.zeros((len(shades), 4), np.uint8)
+    palette[:, :3] = np.clip(albedo * shades * 255.0 + 0.5, 0, 255)
+    rgba = np.take(palette.view(np.uint32).reshape(-1), fid, mode="clip")
+    rgb = cv2.cvtColor(rgba.view(np.uint8).reshape(h, w, 4), cv2.COLOR_RGBA2RGB)
+    faces = np.flatnonzero(surface)
+    if len(faces) == 0:
+        return rgb
+    sid = surface[faces]
+    R_p = comp.surface_frames[sid, :3, :3]
+    o_p = comp.surface_frames[sid, :3, 3]
+    R_wc, t_wc = T_world_camera[:3, :3], T_world_camera[:3, 3]
+    row = np.zeros(len(surface), np.int64)
+    row[faces] = np.arange(len(faces))
+    A = np.einsum("fji,jk->fik", R_p, R_wc).astype(np.float32)  # (k, 3, 3)
+    b = np.einsum("fji,fj->fi", R_p, t_wc - o_p).astype(np.float32)
+    code = face_codes(np.einsum("fji,fj->fi", R_p, normals[faces]), comp.surface_mapping[sid])
+    radius = comp.surface_radius[sid].astype(np.float32)
+    flat = fid.reshape(-1)
+    pix = np.flatnonzero((surface > 0)[flat])
+    if len(pix) == 0:
+        return rgb
+    r = row[flat[pix]]
+    v, u = np.divmod(pix, w)
+    z = np.float32(1.0) / zb.inv_depth.reshape(-1)[pix]
+    x = ((u - zb.cx) * (1.0 / zb.fx)).astype(np.float32) * z
+    y = ((v - zb.cy) * (1.0 / zb.fy)).astype(np.float32) * z
+    Ar = A[r]
+    p = Ar[:, :, 0] * x[:, None] + Ar[:, :, 1] * y[:, None] + Ar[:, :, 2] * z[:, None] + b[r]
+    s, t = texture_coordinates(p, code[r], radius[r])
+    alb = surface_albedo(comp.surfaces, sid[r] - 1, s, t, photos)
+    shade = shades[flat[pix]].astype(np.float32)
+    out = rgb.reshape(-1, 3)
+    out[pix] = np.clip(alb * shade * np.float32(255.0) + np.float32(0.5), 0, 255).astype(np.uint8)
+    return rgb
 
 
 def _apply_texture(rgb, face_id, fid, uv, shade, tex) -> None:
@@ -401,12 +426,16 @@ def _apply_texture(rgb, face_id, fid, uv, shade, tex) -> None:
 
 
 @lru_cache(maxsize=8)
-def _distortion_maps(width, height, fx, fy, cx, cy, dist):
+def _distortion_maps(width, height, fx, fy, cx, cy, dist, step=1):
     cam = Camera(width=width, height=height, fx=fx, fy=fy, cx=cx, cy=cy, dist=dist)
-    uu, vv = np.meshgrid(np.arange(width, dtype=float), np.arange(height, dtype=float))
+    gu = np.arange(0, width + step - 1 if step > 1 else width, step, dtype=float)
+    gv = np.arange(0, height + step - 1 if step > 1 else height, step, dtype=float)
+    uu, vv = np.meshgrid(gu, gv)
     xy = cam.undistort_pixels(np.stack([uu.ravel(), vv.ravel()], axis=1))
-    mx = (fx * xy[:, 0] + cx).reshape(height, width)
-    my = (fy * xy[:, 1] + cy).reshape(height, width)
+    mx = (fx * xy[:, 0] + cx).reshape(uu.shape)
+    my = (fy * xy[:, 1] + cy).reshape(uu.shape)
+    if step > 1:
+        mx, my = _upsample(mx, width, height, step), _upsample(my, width, height, step)
     ox = int(np.floor(min(mx.min(), 0.0))) - 1
     oy = int(np.floor(min(my.min(), 0.0))) - 1
     cw = int(np.ceil(max(mx.max(), width - 1))) + 2 - ox
@@ -414,9 +443,28 @@ def _distortion_maps(width, height, fx, fy, cx, cy, dist):
     return (mx - ox).astype(np.float32), (my - oy).astype(np.float32), -ox, -oy, cw, ch
 
 
+def _upsample(coarse: np.ndarray, width: int, height: int, step: int) -> np.ndarray:
+    """Bilinear interpolation of values on the grid (k step, j step) to every pixel (H, W)."""
+    u, v = np.arange(width), np.arange(height)
+    ku, fu = u // step, (u % step) / step
+    kv, fv = v // step, (v % step) / step
+    rows = (
+        coarse[kv] * (1 - fv)[:, None] + coarse[np.minimum(kv + 1, len(coarse) - 1)] * fv[:, None]
+    )
+    last = coarse.shape[1] - 1
+    return rows[:, ku] * (1 - fu) + rows[:, np.minimum(ku + 1, last)] * fu
+
+
 def _render_distorted(world, camera, settings) -> RenderResult:
     mx, my, ox, oy, cw, ch = _distortion_maps(
-        camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy, camera.dist
+        camera.width,
+        camera.height,
+        camera.fx,
+        camera.fy,
+        camera.cx,
+        camera.cy,
+        camera.dist,
+        max(1, int(settings.distortion_step)),
     )
     bg = settings.background
     if isinstance(bg, np.ndarray):

@@ -4,8 +4,8 @@ A :class:`Surface` belongs to one primitive and is fixed in that primitive's fra
 so its pattern moves with the object. A surface point p (metres, primitive frame)
 with face normal n (primitive frame) gets texture coordinates (s, t) in metres:
 
-- planar mapping (boxes, plates): the dominant axis k = argmax |n_k| picks the
-  plane, k = z: (s, t) = (x, y); k = x: (y, z); k = y: (x, z) (a triplanar
+- planar mapping (boxes, plates): the face's dominant normal axis k = argmax |n_k|
+  picks the plane, k = z: (s, t) = (x, y); k = x: (y, z); k = y: (x, z) (a triplanar
   projection with hard selection: a box face shows its pattern undistorted);
 - cylindrical (cylinders): (s, t) = (r atan2(y, x), z) on the mantle, planar on
   the caps (|n_z| > 0.7);
@@ -65,23 +65,34 @@ class Surface:
             raise ValueError("surface scale must be > 0 metres")
 
 
+PLANE_YZ, PLANE_XZ, PLANE_XY, MANTLE, SPHERE = range(5)
+"""Texture-coordinate codes of a face: the planar projections, the cylinder's mantle, a sphere."""
+
+
+def face_codes(n: np.ndarray, mapping: np.ndarray) -> np.ndarray:
+    """The texture-coordinate code (k,) of faces with primitive-frame normals ``n`` (k, 3)
+    and primitive mapping (k,) of :data:`MAPPINGS` (module doc)."""
+    code = np.argmax(np.abs(n), axis=1)  # 0, 1, 2: PLANE_YZ, PLANE_XZ, PLANE_XY
+    code[(mapping == 1) & (np.abs(n[:, 2]) <= 0.7)] = MANTLE
+    code[mapping == 2] = SPHERE
+    return code
+
+
 def texture_coordinates(
-    p: np.ndarray, n: np.ndarray, mapping: np.ndarray, radius: np.ndarray
+    p: np.ndarray, code: np.ndarray, radius: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(s, t) in metres for points ``p`` (N, 3) with normals ``n`` (N, 3), both in the
-    primitive frame, a mapping code (N,) of :data:`MAPPINGS` and radius (N,) (module doc)."""
-    k = np.argmax(np.abs(n), axis=1)
-    s = np.where(k == 0, p[:, 1], p[:, 0])
-    t = np.where(k == 2, p[:, 1], p[:, 2])
-    cyl = (mapping == 1) & (np.abs(n[:, 2]) <= 0.7)
-    if cyl.any():
-        s[cyl] = radius[cyl] * np.arctan2(p[cyl, 1], p[cyl, 0])
-        t[cyl] = p[cyl, 2]
-    sph = mapping == 2
-    if sph.any():
-        r = radius[sph]
-        s[sph] = r * np.arctan2(p[sph, 1], p[sph, 0])
-        t[sph] = r * np.arccos(np.clip((p[sph, 2] - r) / r, -1.0, 1.0))
+    """(s, t) in metres for primitive-frame points ``p`` (N, 3) on faces of ``code`` (N,)
+    (:func:`face_codes`), ``radius`` (N,) that of the cylinder or sphere (module doc)."""
+    x, y, z = p[:, 0], p[:, 1], p[:, 2]
+    s = np.where(code == PLANE_YZ, y, x)
+    t = np.where(code == PLANE_XY, y, z)
+    curved = np.flatnonzero(code >= MANTLE)
+    if len(curved):
+        r = radius[curved]
+        s[curved] = r * np.arctan2(y[curved], x[curved])
+        sph = code[curved] == SPHERE
+        cos_polar = np.clip((z[curved] - r) / np.maximum(r, 1e-12), -1.0, 1.0)
+        t[curved] = np.where(sph, r * np.arccos(cos_polar), z[curved])
     return s, t
 
 
@@ -126,36 +137,38 @@ def surface_albedo(
     photos: np.ndarray | None = None,
 ) -> np.ndarray:
     """Albedo (N, 3) float32 at texture coordinates (s, t) of surface ``surfaces[index]``."""
-    kind = np.array([KINDS.index(x.kind) for x in surfaces], np.int64)[index]
-    c0 = np.array([x.colour for x in surfaces], np.float32)[index]
-    c1 = np.array([x.colour2 for x in surfaces], np.float32)[index]
-    scale = np.array([x.scale for x in surfaces], np.float64)[index]
-    u, v = s / scale, t / scale
-    out = c0.copy()
-    checker = kind == 1
-    if checker.any():
-        odd = (np.floor(u[checker]) + np.floor(v[checker])) % 2 == 1
-        out[checker] = np.where(odd[:, None], c1[checker], c0[checker])
-    stripes = kind == 2
-    if stripes.any():
-        ang = np.array([x.angle for x in surfaces])[index[stripes]]
-        w = u[stripes] * np.cos(ang) + v[stripes] * np.sin(ang)
-        odd = np.floor(w) % 2 == 1
-        out[stripes] = np.where(odd[:, None], c1[stripes], c0[stripes])
-    noise = kind == 3
-    if noise.any():
-        seed = np.array([x.seed for x in surfaces], np.int64)[index[noise]]
-        n = value_noise(u[noise], v[noise], seed)[:, None]
-        out[noise] = c0[noise] + (c1[noise] - c0[noise]) * n
-    photo = kind == 4
-    if photo.any():
-        if photos is None or len(photos) == 0:
-            raise ValueError("a photo surface needs a photo bank")
-        k = np.array([x.photo for x in surfaces], np.int64)[index[photo]] % len(photos)
-        ph, pw = photos.shape[1:3]
-        col = np.floor((u[photo] % 1.0) * pw).astype(np.int64).clip(0, pw - 1)
-        row = np.floor((v[photo] % 1.0) * ph).astype(np.int64).clip(0, ph - 1)
-        out[photo] = photos[k, row, col].astype(np.float32) * np.float32(1.0 / 255.0)
+    kinds = np.array([KINDS.index(x.kind) for x in surfaces], np.int64)
+    c0 = np.array([x.colour for x in surfaces], np.float32)
+    c1 = np.array([x.colour2 for x in surfaces], np.float32)
+    scale = np.array([x.scale for x in surfaces], np.float64)
+    kind = kinds[index]
+    out = np.empty((len(index), 3), np.float32)
+    for code in np.unique(kind).tolist():
+        sel = np.flatnonzero(kind == code)
+        i = index[sel]
+        if code == 0:  # flat
+            out[sel] = c0[i]
+            continue
+        u, v = s[sel] / scale[i], t[sel] / scale[i]
+        if code == 4:  # photo
+            if photos is None or len(photos) == 0:
+                raise ValueError("a photo surface needs a photo bank")
+            k = np.array([x.photo for x in surfaces], np.int64)[i] % len(photos)
+            ph, pw = photos.shape[1:3]
+            col = np.minimum((u % 1.0 * pw).astype(np.int64), pw - 1)
+            row = np.minimum((v % 1.0 * ph).astype(np.int64), ph - 1)
+            out[sel] = photos[k, row, col] * np.float32(1.0 / 255.0)
+            continue
+        if code == 1:  # checker
+            mix = ((np.floor(u) + np.floor(v)) % 2).astype(np.float32)
+        elif code == 2:  # stripes
+            ang = np.array([x.angle for x in surfaces])[i]
+            mix = (np.floor(u * np.cos(ang) + v * np.sin(ang)) % 2).astype(np.float32)
+        else:  # noise
+            seed = np.array([x.seed for x in surfaces], np.int64)[i]
+            mix = value_noise(u, v, seed)
+        a = c0[i]
+        out[sel] = a + (c1[i] - a) * mix[:, None]
     return out
 
 
