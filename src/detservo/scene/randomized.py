@@ -118,11 +118,11 @@ class ShapesConfig:
     )
     ball_radius: tuple[float, float] = (0.03, 0.25)
     box_size: tuple[float, float] = (0.05, 0.6)
-    cylinder_radius: tuple[float, float] = (0.03, 0.25)
-    cylinder_height: tuple[float, float] = (0.05, 0.8)
+    cylinder_radius: tuple[float, float] = (0.04, 0.25)  # over the machines' stock cylinders
+    cylinder_height: tuple[float, float] = (0.08, 0.8)
     lying_probability: float = 0.3  # a cylinder on its side
     post_radius: tuple[float, float] = (0.015, 0.06)
-    post_height: tuple[float, float] = (0.6, 2.0)
+    post_height: tuple[float, float] = (1.0, 2.2)  # over the tables' legs
     person_radius: tuple[float, float] = (0.17, 0.28)
     person_height: tuple[float, float] = (1.5, 1.95)
     on_table_probability: float = 0.3
@@ -146,7 +146,7 @@ class ShapesConfig:
 
 @dataclass(frozen=True)
 class DistractorsConfig:
-    """Unlabelled clutter: clusters of primitives, tables (supports), panels, rugs."""
+    """Unlabelled clutter: clusters of tilted primitives, tables (supports), panels, rugs."""
 
     count: tuple[int, int] = (2, 8)
     kinds: dict[str, float] = field(
@@ -395,34 +395,35 @@ def _add_distractor(world, placer: _Placer, rng, cfg: DistractorsConfig, camera,
         T = make_T(rot_z(float(rng.uniform(-np.pi, np.pi))), q + np.array([0, 0, 0.002]))
         world.add("distractor", name, T, (sx, sy, 0.0), [Plate(T, (sx, sy), _colour(rng))])
         return
-    # a cluster: 2-4 parts (boxes, cylinders, spheres) stacked and offset into one irregular lump
+    # a cluster: 2-4 tilted boxes and cylinders, overlapping and sunk into the floor (one
+    # irregular lump, never a lone upright solid like the labelled shapes)
     q = placer.floor_point(0.3)
     if q is None:
         return
     T0 = make_T(rot_z(float(rng.uniform(-np.pi, np.pi))), q)
-    T_first = T0
-    parts, z = [], 0.0
+    parts = []
     for _ in range(int(rng.integers(2, 5))):
         size = rng.uniform(*cfg.size, 3)
-        off = rng.uniform(-0.5, 0.5, 2) * size[:2]
-        T = T0 @ make_T(rot_z(float(rng.uniform(-np.pi, np.pi))), (off[0], off[1], z))
-        shape = int(rng.integers(3))
-        if shape == 0:
-            parts.append(Box(T, tuple(float(s) for s in size), _colour(rng)))
-            z += size[2]
-        elif shape == 1:
-            parts.append(Cylinder(T, float(size[0] / 2), float(size[2]), _colour(rng), segments=16))
-            z += size[2]
+        off = rng.uniform(-0.3, 0.3, 3) * size.max()
+        off[2] = -0.25 * size[2]
+        T = T0 @ make_T(_random_rotation(rng), tuple(off))
+        if rng.random() < 0.6:
+            parts.append(Box(T, tuple(float(x) for x in size), _colour(rng)))
         else:
-            parts.append(Sphere(T, float(size[0] / 2), _colour(rng)))
-            z += size[0]
-        if rng.random() < 0.5:  # beside, not on top
-            z = 0.0
-            T0 = T0 @ make_T(t=(float(size[0]) * 0.8, 0.0, 0.0))
-    pts = np.concatenate([primitive_points(p) for p in parts]) - T_first[:3, 3]
-    local = pts @ T_first[:3, :3]
+            parts.append(Cylinder(T, float(size[0] / 2), float(size[2]), _colour(rng), segments=16))
+    pts = np.concatenate([primitive_points(p) for p in parts]) - T0[:3, 3]
+    local = pts @ T0[:3, :3]
     extent = local.max(axis=0) - np.minimum(local.min(axis=0), 0.0)
-    world.add("distractor", name, T_first, tuple(float(e) for e in extent), parts)
+    world.add("distractor", name, T0, tuple(float(e) for e in extent), parts)
+
+
+def _random_rotation(rng) -> np.ndarray:
+    """A uniformly random rotation (the Q factor of a Gaussian matrix, det +1)."""
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q = q * np.sign(np.diag(r))
+    if np.linalg.det(q) < 0:
+        q[:, 0] = -q[:, 0]
+    return q
 
 
 def _add_shape(world, placer: _Placer, rng, cfg: ShapesConfig, k: int) -> None:

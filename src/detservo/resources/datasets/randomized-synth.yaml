@@ -24,7 +24,7 @@ scene:
   workpiece_probability: 0.5
   floor_workpieces: [0, 3]
   distractors: [0, 0]                 # plain boxes and cylinders would be unlabelled look-alikes
-  robots: [0, 1]
+  robots: [0, 0]                      # a robot's base is an unlabelled cylinder
   colour_variation: 0.3
 effects:                              # wider than rcll-synth.yaml's
   exposure: [0.45, 1.8]
@@ -51,16 +51,16 @@ randomize:
     classes: {ball: 1.0, box: 1.0, cylinder: 1.0, post: 0.7, person: 0.5}
     ball_radius: [0.03, 0.25]
     box_size: [0.05, 0.6]
-    cylinder_radius: [0.03, 0.25]
-    cylinder_height: [0.05, 0.8]
+    cylinder_radius: [0.04, 0.25]     # wider than the machines' unlabelled stock cylinders
+    cylinder_height: [0.08, 0.8]
     lying_probability: 0.3
     post_radius: [0.015, 0.06]
-    post_height: [0.6, 2.0]
+    post_height: [1.0, 2.2]           # taller than the unlabelled table legs (<= 0.95)
     person_radius: [0.17, 0.28]
     person_height: [1.5, 1.95]
     on_table_probability: 0.3
     placement_distance: [0.6, 7.0]       # horizontal, from the camera (shapes and clutter)
-  distractors:                        # never labelled
+  distractors:                        # never labelled: tilted lumps, tables, panels, rugs
     count: [2, 8]
     kinds: {cluster: 1.0, table: 0.6, panel: 0.6, rug: 0.4}
     size: [0.05, 0.5]
