@@ -44,7 +44,13 @@ from detservo.scene.effects import random_background
 from detservo.scene.layout import Layout
 from detservo.scene.primitives import Box, Cylinder, Plate, Sphere, primitive_points
 from detservo.scene.render import RenderSettings
-from detservo.scene.sampling import SampledScene, SceneConfig, ViewConfig, sample_scene
+from detservo.scene.sampling import (
+    SampledScene,
+    SceneConfig,
+    ViewConfig,
+    _inside_machine,
+    sample_scene,
+)
 from detservo.scene.surfaces import KINDS, Surface, surface_image
 
 GENERIC_CLASSES = ("ball", "box", "cylinder", "post", "person")
@@ -280,7 +286,7 @@ def _free_pose(rng, cfg: CameraRandomization, layout: Layout, machine_poses) -> 
     for _ in range(30):
         x = float(rng.uniform(f.x[0] + 0.2, f.x[1] - 0.2))
         y = float(rng.uniform(f.y[0] + 0.2, f.y[1] - 0.2))
-        if _inside_any(np.array([x, y]), machine_poses, 0.15):
+        if _inside_machine(np.array([x, y]), machine_poses, 0.15):
             continue
         z = float(rng.uniform(*cfg.height))
         psi = float(rng.uniform(-np.pi, np.pi))
@@ -292,17 +298,6 @@ def _free_pose(rng, cfg: CameraRandomization, layout: Layout, machine_poses) -> 
     return None
 
 
-def _inside_any(p_xy, machine_poses, margin: float) -> bool:
-    for T in machine_poses:
-        local = T[:3, :3].T @ (np.array([p_xy[0], p_xy[1], 0.0]) - T[:3, 3])
-        if (
-            abs(local[0]) < W.MPS_LENGTH_X / 2 + margin
-            and abs(local[1]) < W.MPS_WIDTH_Y / 2 + margin
-        ):
-            return True
-    return False
-
-
 class _Placer:
     """Points the camera sees on the floor or on a table top (module doc)."""
 
@@ -311,9 +306,12 @@ class _Placer:
         self.field = layout.field
         self.machine_poses = machine_poses
         self.tables: list[tuple[np.ndarray, tuple[float, float], float]] = []  # T, (sx, sy), top
+        self.claimed: list[tuple[np.ndarray, float]] = []  # footprints: centre (x, y), radius
 
-    def floor_point(self, clearance: float) -> np.ndarray | None:
-        """A floor point (x, y, 0) in view, ``clearance`` m from machines, inside the field."""
+    def floor_point(self, clearance: float, claim: bool = True) -> np.ndarray | None:
+        """A floor point (x, y, 0) in view, ``clearance`` m from machines, inside the field
+        and outside the footprints claimed so far (discs); ``claim`` adds its own disc of
+        radius ``clearance``, so solids placed there do not run into each other."""
         cam, rng = self.camera, self.rng
         R, eye = cam.T_world_camera[:3, :3], cam.position
         f = self.field
@@ -328,11 +326,15 @@ class _Placer:
             inside = f.x[0] + clearance < q[0] < f.x[1] - clearance and (
                 f.y[0] + clearance < q[1] < f.y[1] - clearance
             )
+            free = all(math.dist(q[:2], c) > clearance + rc for c, rc in self.claimed)
             if (
                 self.distance[0] <= r <= self.distance[1]
                 and inside
-                and not _inside_any(q[:2], self.machine_poses, clearance)
+                and free
+                and not _inside_machine(q[:2], self.machine_poses, clearance)
             ):
+                if claim:
+                    self.claimed.append((q[:2].copy(), clearance))
                 return np.array([q[0], q[1], 0.0])
         return None
 
@@ -376,7 +378,7 @@ def _add_distractor(world, placer: _Placer, rng, cfg: DistractorsConfig, camera,
         _add_table(world, placer, rng, name)
         return
     if kind == "panel":  # an upright plate facing the camera: a poster, a door, a partition
-        q = placer.floor_point(0.1)
+        q = placer.floor_point(0.1, claim=False)
         if q is None:
             return
         sx, sy = float(rng.uniform(0.3, 3.0)), float(rng.uniform(0.3, 2.5))
@@ -388,7 +390,7 @@ def _add_distractor(world, placer: _Placer, rng, cfg: DistractorsConfig, camera,
         world.add("distractor", name, T, (sx, sy, 0.0), [Plate(T, (sx, sy), _colour(rng))])
         return
     if kind == "rug":
-        q = placer.floor_point(0.1)
+        q = placer.floor_point(0.1, claim=False)
         if q is None:
             return
         sx, sy = float(rng.uniform(0.3, 2.5)), float(rng.uniform(0.3, 2.5))
