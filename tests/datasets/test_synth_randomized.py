@@ -127,6 +127,14 @@ def test_shipped_config_is_selectable_by_name_and_labels_the_randomized_classes(
             assert img.shape[:2] == (rec["height"], rec["width"])
 
 
+def test_an_unknown_config_name_is_an_error_naming_the_shipped_ones(tmp_path, capsys):
+    out = tmp_path / "x"
+    assert main(["data", "synth", "--out", str(out), "--n", "1", "--config", "randomised-synth"])
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: randomised-synth") and "randomized-synth" in err
+    assert "\n" not in err and not out.exists()
+
+
 def test_the_rcll_config_has_no_randomize_block():
     cfg, _ = load_synth_config(None)
     assert cfg.randomize is None and cfg.classes == LABEL_CLASSES

@@ -117,9 +117,14 @@ def resolve_synth_config(source: str | Path | None) -> Path:
     if source is None:
         return DEFAULT_CONFIG
     path = Path(source)
-    if not path.suffix and not path.exists() and str(source) in SHIPPED_CONFIGS:
+    if path.suffix or path.exists():
+        return path
+    if str(source) in SHIPPED_CONFIGS:
         return shipped("datasets") / f"{source}.yaml"
-    return path
+    raise ConfigError(
+        f"no such config (a YAML path, or a shipped name: {', '.join(SHIPPED_CONFIGS)})",
+        where=str(source),
+    )
 
 
 def split_assignment(n: int, seed: int, fractions: dict[str, float]) -> list[str]:
