@@ -186,3 +186,42 @@ def test_a_coarse_lens_map_stays_within_two_hundredths_of_a_pixel_of_the_exact_o
     assert np.abs(exact[0] - coarse[0]).max() < 0.02
     assert np.abs(exact[1] - coarse[1]).max() < 0.02
     assert np.abs(exact[0] - coarse[0]).max() > 0  # it is an interpolation
+
+
+def test_generic_shapes_rest_on_the_floor_or_a_table_top_away_from_camera_and_machines():
+    from detservo.scene.layout import load_layout
+    from detservo.scene.primitives import primitive_points
+    from detservo.scene.randomized import (
+        GENERIC_CLASSES,
+        CameraRandomization,
+        RandomizeConfig,
+        ShapesConfig,
+        sample_randomized_scene,
+    )
+    from detservo.scene.sampling import SceneConfig, ViewConfig, _inside_machine
+
+    cfg = RandomizeConfig(
+        camera=CameraRandomization(frames=((160, 120),)),
+        shapes=ShapesConfig(count=(6, 10), on_table_probability=0.6),
+    )
+    layouts = [load_layout("grasping-challenge")]
+    n_shapes, on_tables = 0, 0
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        scene = sample_randomized_scene(rng, layouts, SceneConfig(), ViewConfig(), cfg)
+        world = scene.world
+        tops = [o.size[2] for o in world.objects.values() if "table" in o.name]
+        machines = [o.T_world_object for o in world.of_kind("machine")]
+        eye = scene.camera.position
+        for obj in world.objects.values():
+            if obj.kind not in GENERIC_CLASSES:
+                continue
+            n_shapes += 1
+            pts = np.concatenate([primitive_points(p) for p in obj.primitives])
+            bottom = pts[:, 2].min()
+            assert min(abs(bottom - z) for z in [0.0, *tops]) < 1e-9, (obj.name, bottom)
+            on_tables += bottom > 0
+            centre = pts[:, :2].mean(axis=0)
+            assert np.hypot(*(centre - eye[:2])) > 0.3
+            assert not _inside_machine(centre, machines, 0.0)
+    assert n_shapes >= 20 and on_tables >= 1

@@ -306,7 +306,8 @@ class _Placer:
         self.field = layout.field
         self.machine_poses = machine_poses
         self.tables: list[tuple[np.ndarray, tuple[float, float], float]] = []  # T, (sx, sy), top
-        self.claimed: list[tuple[np.ndarray, float]] = []  # footprints: centre (x, y), radius
+        # footprints (centre (x, y), radius), the camera's own first: nothing stands on it
+        self.claimed: list[tuple[np.ndarray, float]] = [(camera.position[:2].copy(), 0.3)]
 
     def floor_point(self, clearance: float, claim: bool = True) -> np.ndarray | None:
         """A floor point (x, y, 0) in view, ``clearance`` m from machines, inside the field
@@ -375,7 +376,7 @@ def _add_table(world, placer: _Placer, rng, name: str) -> None:
 def _add_distractor(world, placer: _Placer, rng, cfg: DistractorsConfig, camera, name) -> None:
     kind = _pick(rng, cfg.kinds)
     if kind == "table":
-        _add_table(world, placer, rng, name)
+        _add_table(world, placer, rng, f"{name}:table")
         return
     if kind == "panel":  # an upright plate facing the camera: a poster, a door, a partition
         q = placer.floor_point(0.1, claim=False)
