@@ -8,7 +8,7 @@ from detservo.errors import DetservoError
 from detservo.geometry.camera import Camera
 from detservo.geometry.transforms import look_at, make_T
 from detservo.scene import World
-from detservo.scene.primitives import Box, Plate, Sphere
+from detservo.scene.primitives import Box, Cylinder, Plate, Sphere
 from detservo.scene.randomized import radial_distortion_ok
 from detservo.scene.render import RenderSettings, render
 from detservo.scene.surfaces import Surface, load_photos, value_noise
@@ -225,3 +225,53 @@ def test_generic_shapes_rest_on_the_floor_or_a_table_top_away_from_camera_and_ma
             assert np.hypot(*(centre - eye[:2])) > 0.3
             assert not _inside_machine(centre, machines, 0.0)
     assert n_shapes >= 20 and on_tables >= 1
+
+
+def test_a_lit_sphere_is_shaded_with_the_true_normal_at_each_pixel():
+    world = World()
+    r, centre = 0.3, np.array([0.0, 0.0, 0.3])
+    sph = Sphere(make_T(), r, (1.0, 1.0, 1.0))
+    world.add("ball", "ball", sph.T_world, (2 * r,) * 3, [sph])
+    cam = _camera((1.5, -0.4, 0.8), centre)
+    light = np.array([0.3, -0.8, 0.5])
+    settings = RenderSettings(ambient=0.0, lights=((tuple(light), (1.0, 1.0, 1.0)),))
+    result = render(world, cam, settings)
+    inner = cv2.erode((result.instance_ids == 1).astype(np.uint8), np.ones((3, 3))) > 0
+    vv, uu = np.nonzero(inner)
+    d = np.stack([(uu - cam.cx) / cam.fx, (vv - cam.cy) / cam.fy, np.ones(len(uu))], axis=1)
+    d = d @ cam.T_world_camera[:3, :3].T
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    oc = cam.position - centre
+    bq = d @ oc
+    t = -bq - np.sqrt(bq**2 - (oc @ oc - r * r))  # first ray-sphere hit
+    n = (cam.position + t[:, None] * d - centre) / r
+    expect = 255 * np.maximum(0.0, n @ (light / np.linalg.norm(light)))
+    got = result.rgb[vv, uu, 0].astype(float)
+    assert len(got) > 500
+    assert np.abs(got - expect).max() <= 1.0  # rounding only
+    assert got.std() > 30  # a gradient across the ball, not flat facets
+
+
+def test_a_lit_cylinder_mantle_is_shaded_with_the_true_normal_at_each_pixel():
+    world = World()
+    r, h = 0.25, 1.0
+    cyl = Cylinder(make_T(), r, h, (1.0, 1.0, 1.0), segments=24)
+    world.add("cylinder", "cylinder", cyl.T_world, (2 * r, 2 * r, h), [cyl])
+    cam = _camera((1.4, 0.5, 0.5), (0.0, 0.0, 0.5))  # level with the mantle: no cap in view
+    light = np.array([0.2, 0.9, 0.3])
+    settings = RenderSettings(ambient=0.1, lights=((tuple(light), (0.9, 0.9, 0.9)),))
+    result = render(world, cam, settings)
+    inner = cv2.erode((result.instance_ids == 1).astype(np.uint8), np.ones((3, 3))) > 0
+    vv, uu = np.nonzero(inner)
+    d = np.stack([(uu - cam.cx) / cam.fx, (vv - cam.cy) / cam.fy, np.ones(len(uu))], axis=1)
+    d = d @ cam.T_world_camera[:3, :3].T
+    o = cam.position
+    a = d[:, 0] ** 2 + d[:, 1] ** 2
+    bq = o[0] * d[:, 0] + o[1] * d[:, 1]
+    t = (-bq - np.sqrt(bq**2 - a * (o[0] ** 2 + o[1] ** 2 - r * r))) / a
+    hit = o + t[:, None] * d
+    n = np.stack([hit[:, 0], hit[:, 1], np.zeros(len(t))], axis=1) / r
+    expect = 255 * (0.1 + 0.9 * np.maximum(0.0, n @ (light / np.linalg.norm(light))))
+    got = result.rgb[vv, uu, 0].astype(float)
+    assert len(got) > 500
+    assert np.abs(got - expect).max() <= 1.0

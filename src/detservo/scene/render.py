@@ -21,9 +21,11 @@ primitives carry a ``surface``, are shaded per pixel instead:
 
     colour = albedo(p) * (ambient * ambient_colour + sum_k c_k max(0, n . l_k))
 
-with the shade per face (RGB, the lights' colours c_k) and the albedo per pixel:
-the face's colour, or its primitive's surface texture at the pixel's surface point p
-(back-projected from the depth buffer; :mod:`detservo.scene.surfaces`). Without
+with the shade (RGB, the lights' colours c_k) per face, or on spheres and cylinder
+mantles per pixel from the true surface normal where the pixel's ray meets the exact
+solid (smooth shading), and the albedo per pixel: the face's colour, or its
+primitive's surface texture at the pixel's surface point p (back-projected from the
+depth buffer; :mod:`detservo.scene.surfaces`). Without
 ``lights`` the one ``light`` has colour (1 - ambient) (1, 1, 1), the formula above.
 
 A camera with distortion is rendered as a larger pinhole image (same fx, fy) that
@@ -53,7 +55,15 @@ from detservo.scene.primitives import (
     sphere_geometry,
 )
 from detservo.scene.raster import NEAR, ZBuffer
-from detservo.scene.surfaces import MAPPINGS, face_codes, surface_albedo, texture_coordinates
+from detservo.scene.surfaces import (
+    MANTLE,
+    MAPPINGS,
+    SPHERE,
+    Surface,
+    face_codes,
+    surface_albedo,
+    texture_coordinates,
+)
 from detservo.scene.world import World
 
 
@@ -103,7 +113,8 @@ class _Compiled:
 
     def __init__(self, world: World):
         prims = world.primitives
-        self.surfaces: list = []  # surface k + 1 belongs to self.surface_prims[k]
+        # per-pixel primitives (a surface, or curved: smooth shading), id k + 1 for entry k
+        self.surfaces: list = []  # their Surface, or None (the flat colour)
         self.surface_prims: list = []
         boxes = [p for p in prims if isinstance(p, Box)]
         self.others = [p for p in prims if not isinstance(p, Box)]
@@ -138,9 +149,12 @@ class _Compiled:
         self.surface_radius = np.array(
             [0.0] + [float(getattr(p, "radius", 0.0)) for p in self.surface_prims]
         )
+        self.textured = np.array([False] + [x is not None for x in self.surfaces])
+        blank = Surface("flat", (0.0, 0.0, 0.0))  # stands in for None (never looked up)
+        self.surface_table = [blank if x is None else x for x in self.surfaces]
 
     def _surface_id(self, prim) -> int:
-        if getattr(prim, "surface", None) is None:
+        if getattr(prim, "surface", None) is None and not isinstance(prim, Cylinder | Sphere):
             return 0
         self.surfaces.append(prim.surface)
         self.surface_prims.append(prim)
@@ -192,7 +206,7 @@ def _render_pinhole(world, camera, settings, width, height, cx, cy, offset) -> R
     visible = _visible_spheres(
         comp.centres @ R.T + t, comp.radii, width, height, camera.fx, camera.fy, cx, cy
     )
-    per_pixel = bool(settings.lights) or bool(comp.surfaces)
+    per_pixel = bool(settings.lights) or bool(comp.textured.any())
     # per face, for per-pixel shading: world normal, albedo, surface id (row 0: background)
     face_normals = [np.zeros((1, 3))]
     face_albedo = [np.asarray(colours[0], float).reshape(1, 3)]
@@ -320,7 +334,7 @@ def _render_pinhole(world, camera, settings, width, height, cx, cy, offset) -> R
             np.concatenate(face_surface),
             np.concatenate(face_normals),
             comp,
-            settings.photos,
+            settings,
         )
         textured = [(fid, uv, shades[fid].astype(np.float32), tex) for fid, uv, _, tex in textured]
     else:
@@ -354,11 +368,13 @@ def face_shades(normals: np.ndarray, settings: RenderSettings) -> np.ndarray:
     return out
 
 
-def _shade_pixels(zb, T_world_camera, shades, albedo, surface, normals, comp, photos):
+def _shade_pixels(zb, T_world_camera, shades, albedo, surface, normals, comp, settings):
     """RGB uint8 of the z-buffer: albedo (the face's, or its surface's texture at the
-    back-projected pixel) times the face's shade (module doc).
+    back-projected pixel) times the shade (module doc): the face's, or on the mantle of
+    a cylinder and on a sphere the shade of the true surface normal at the pixel,
+    n = (x, y, 0) / r and n = (x, y, z - r) / r in the primitive frame (smooth shading).
 
-    A textured face maps optical-frame points X to its primitive's frame by
+    A per-pixel face maps optical-frame points X to its primitive's frame by
     p = A X + b, A = R_p^T R_wc, b = R_p^T (t_wc - o_p) (R_p, o_p the primitive's
     pose, R_wc, t_wc the camera's); a pixel (u, v) of depth Z has
     X = Z ((u - cx) / fx, (v - cy) / fy, 1).
@@ -376,29 +392,74 @@ def _shade_pixels(zb, T_world_camera, shades, albedo, surface, normals, comp, ph
     R_p = comp.surface_frames[sid, :3, :3]
     o_p = comp.surface_frames[sid, :3, 3]
     R_wc, t_wc = T_world_camera[:3, :3], T_world_camera[:3, 3]
-    row = np.zeros(len(surface), np.int64)
+    code = face_codes(np.einsum("fji,fj->fi", R_p, normals[faces]), comp.surface_mapping[sid])
+    textured = comp.textured[sid]
+    curved = code >= MANTLE
+    per_pixel = textured | curved
+    faces, sid, R_p, o_p, code = (x[per_pixel] for x in (faces, sid, R_p, o_p, code))
+    textured, curved = textured[per_pixel], curved[per_pixel]
+    if len(faces) == 0:
+        return rgb
+    row = np.full(len(surface), -1, np.int64)
     row[faces] = np.arange(len(faces))
     A = np.einsum("fji,jk->fik", R_p, R_wc).astype(np.float32)  # (k, 3, 3)
     b = np.einsum("fji,fj->fi", R_p, t_wc - o_p).astype(np.float32)
-    code = face_codes(np.einsum("fji,fj->fi", R_p, normals[faces]), comp.surface_mapping[sid])
     radius = comp.surface_radius[sid].astype(np.float32)
     flat = fid.reshape(-1)
-    pix = np.flatnonzero((surface > 0)[flat])
+    pix = np.flatnonzero(row[flat] >= 0)
     if len(pix) == 0:
         return rgb
-    r = row[flat[pix]]
+    f_pix = flat[pix]
+    r = row[f_pix]
     v, u = np.divmod(pix, w)
     z = np.float32(1.0) / zb.inv_depth.reshape(-1)[pix]
     x = ((u - zb.cx) * (1.0 / zb.fx)).astype(np.float32) * z
     y = ((v - zb.cy) * (1.0 / zb.fy)).astype(np.float32) * z
     Ar = A[r]
     p = Ar[:, :, 0] * x[:, None] + Ar[:, :, 1] * y[:, None] + Ar[:, :, 2] * z[:, None] + b[r]
-    s, t = texture_coordinates(p, code[r], radius[r])
-    alb = surface_albedo(comp.surfaces, sid[r] - 1, s, t, photos)
-    shade = shades[flat[pix]].astype(np.float32)
+    smooth = np.flatnonzero(curved[r])
+    if len(smooth):
+        rs = r[smooth]
+        p[smooth] = _curved_hits(b[rs], p[smooth], radius[rs], code[rs] == SPHERE)
+    alb = albedo[f_pix].astype(np.float32)
+    tex = np.flatnonzero(textured[r])
+    if len(tex):
+        rt = r[tex]
+        s, t = texture_coordinates(p[tex], code[rt], radius[rt])
+        alb[tex] = surface_albedo(comp.surface_table, sid[rt] - 1, s, t, settings.photos)
+    shade = shades[f_pix].astype(np.float32)
+    if len(smooth):
+        n = p[smooth].copy()
+        sphere = code[rs] == SPHERE
+        n[:, 2] = np.where(sphere, n[:, 2] - radius[rs], 0.0)
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), np.float32(1e-12))
+        n_world = np.einsum("nij,nj->ni", comp.surface_frames[sid[rs], :3, :3], n)
+        shade[smooth] = face_shades(n_world, settings)
     out = rgb.reshape(-1, 3)
     out[pix] = np.clip(alb * shade * np.float32(255.0) + np.float32(0.5), 0, 255).astype(np.uint8)
     return rgb
+
+
+def _curved_hits(o, p, radius, sphere) -> np.ndarray:
+    """Where the rays from the camera centre ``o`` through the polygon points ``p`` (N, 3,
+    primitive frame) first meet the true surface: the sphere |X - (0, 0, r)| = r, or the
+    cylinder x^2 + y^2 = r^2. With D = p - o, X = o + s D solves a s^2 + 2 b s + c = 0,
+    s = (-b - sqrt(b^2 - a c)) / a (the far root when the camera is inside)."""
+    o, D = o.astype(np.float64), p.astype(np.float64) - o
+    r = radius.astype(np.float64)
+    oc = o.copy()
+    oc[:, 2] -= np.where(sphere, r, 0.0)
+    axes = np.ones((len(D), 3))
+    axes[:, 2] = sphere  # the cylinder's equation has no z
+    Dm, om = D * axes, oc * axes
+    a = np.einsum("ij,ij->i", Dm, Dm)
+    b = np.einsum("ij,ij->i", om, Dm)
+    c = np.einsum("ij,ij->i", om, om) - r * r
+    root = np.sqrt(np.maximum(b * b - a * c, 0.0))
+    a = np.maximum(a, 1e-18)
+    s = (-b - root) / a
+    s = np.where(c < 0, (-b + root) / a, s)
+    return (o + s[:, None] * D).astype(np.float32)
 
 
 def _apply_texture(rgb, face_id, fid, uv, shade, tex) -> None:
