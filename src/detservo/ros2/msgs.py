@@ -112,14 +112,14 @@ class Image(IdlStruct, typename="sensor_msgs::msg::dds_::Image_"):
     encoding: str = ""
     is_bigendian: t.uint8 = 0
     step: t.uint32 = 0
-    data: bytes = b""
+    data: t.sequence[t.uint8] = b""  # bytes: see _octets_as_bytes
 
 
 @dataclass
 class CompressedImage(IdlStruct, typename="sensor_msgs::msg::dds_::CompressedImage_"):
     header: Header = field(default_factory=Header)
     format: str = ""
-    data: bytes = b""
+    data: t.sequence[t.uint8] = b""  # bytes: see _octets_as_bytes
 
 
 @dataclass
@@ -177,6 +177,23 @@ class Detection2DArray(IdlStruct, typename="vision_msgs::msg::dds_::Detection2DA
     header: Header = field(default_factory=Header)
     detections: t.sequence[Detection2D] = field(default_factory=list)
 
+
+def _octets_as_bytes(cls: type, name: str) -> None:
+    """Member ``name`` (``sequence<uint8>`` in the type's XTypes description, as ROS 2
+    declares it) read and written as one block of ``bytes``: the wire format is the same
+    (uint32 length, then the octets), but Cyclone's generic machine packs one Python int
+    per octet, some ten milliseconds for a VGA frame. The machine swapped in is
+    Cyclone's own for ``bytes`` (cyclonedds 11.0.1, pinned)."""
+    from cyclonedds.idl._machinery import BytesMachine
+
+    idl = cls.__idl__
+    idl.populate()
+    for machine in (idl.v1_machine, idl.v2_machine):
+        machine.members_machines[name] = BytesMachine()
+
+
+_octets_as_bytes(Image, "data")
+_octets_as_bytes(CompressedImage, "data")
 
 #: ROS 2 type name (``pkg/msg/Type``) -> class, every type the node reads or writes.
 MESSAGES: dict[str, type] = {
