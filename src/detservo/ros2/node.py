@@ -85,10 +85,9 @@ def parse_task_request(text: str) -> TaskRequest:
         or not all(math.isfinite(v) for v in pose)
     ):
         raise DetservoError(f"task request: machine must be [x, y, yaw], got {pose!r}")
-    task = Task.parse(str(data["task"]))
-    if task.action not in ("pick", "put"):
-        raise DetservoError(f"task request: action must be pick or put, got {task.action!r}")
-    return TaskRequest(task, (float(pose[0]), float(pose[1]), float(pose[2])))
+    return TaskRequest(
+        Task.parse(str(data["task"])), (float(pose[0]), float(pose[1]), float(pose[2]))
+    )
 
 
 def decode_image(msg: m.Image, colour: str) -> np.ndarray:
@@ -252,7 +251,6 @@ class ServoNode:
                 self.log(f"rejected task: {exc}")
                 return self._rejection("task", str(exc))
             self.active, self.sent_goal, self.nav_status = True, None, "active"
-            self.frame = self.external = None
         if not self.active:
             return out
         grip = self.gripper if self.gripper is not None else np.full(3, np.nan)
