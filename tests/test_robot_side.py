@@ -1,7 +1,8 @@
 """The robot side imports without the training stack, and servo stays free of the simulator.
 
-- ``geometry``, ``scene``, ``servo``, ``sim`` (and ``resources``) import none of torch,
-  torchvision, albumentations, pycocotools;
+- ``geometry``, ``scene``, ``servo``, ``sim``, ``ros2`` (and ``resources``) import none of
+  torch, torchvision, albumentations, pycocotools; ``ros2`` imports ``rclpy`` only when its
+  rclpy transport runs;
 - ``servo`` (what a robot runs) imports neither ``scene`` nor ``sim``: a robot renders
   nothing and simulates nothing.
 """
@@ -21,11 +22,13 @@ class Block:
 sys.meta_path.insert(0, Block())
 import pkgutil, importlib
 import detservo.geometry, detservo.scene, detservo.servo, detservo.sim, detservo.datasets
-for pkg in (detservo.geometry, detservo.scene, detservo.servo, detservo.sim):
+import detservo.ros2
+for pkg in (detservo.geometry, detservo.scene, detservo.servo, detservo.sim, detservo.ros2):
     for mod in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + '.'):
         importlib.import_module(mod.name)
-bad = [m for m in sys.modules if m.split('.')[0] in {TRAINING_STACK!r}]
+bad = [m for m in sys.modules if m.split('.')[0] in {TRAINING_STACK!r} + ('rclpy',)]
 assert not bad, bad
+assert 'detservo.ros2.rclpy_node' in sys.modules
 print('ok')
 """
 

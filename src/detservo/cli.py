@@ -1217,6 +1217,97 @@ def bench_cmd(
         typer.echo(f"wrote {p}")
 
 
+@app.command("ros2")
+def ros2_cmd(
+    model: Annotated[
+        str,
+        typer.Option(
+            "--model",
+            "-m",
+            help="Exported model (.onnx) run on the camera topics, or 'external': "
+            "detections come on detections_in.",
+        ),
+    ],
+    robot: RobotOption = None,
+    config: Annotated[
+        Path | None,
+        typer.Option(help="Topics, frames and QoS (YAML) laid over the shipped node.yaml."),
+    ] = None,
+    domain: Annotated[
+        int | None, typer.Option(help="DDS domain id, 0-232 (default: $ROS_DOMAIN_ID, else 0).")
+    ] = None,
+    transport: Annotated[
+        str, typer.Option(help="dds (Cyclone DDS), rclpy (a ROS 2 install) or auto.")
+    ] = "auto",
+    duration: Annotated[
+        float | None, typer.Option(help="Stop after this many seconds (default: run on).")
+    ] = None,
+    score: ScoreOption = None,
+    print_config: Annotated[
+        bool, typer.Option("--print-config", help="Print the shipped node.yaml and exit.")
+    ] = False,
+):
+    """Run the servo as a ROS 2 node: camera, odometry, gripper joint states and task
+    requests in; cmd_vel, goal_pose, gripper commands, detections, target pose, state and
+    result out (topics in --print-config).
+
+    The node speaks DDS as rmw_cyclonedds_cpp does, so a ROS 2 graph on Cyclone DDS in the
+    same domain sees it without a ROS install here; with --transport rclpy (auto: when
+    rclpy imports) it runs as an rclpy node.
+
+    Example: `detservo ros2 --model export/ssdlite-rcll.onnx --domain 7`, then
+    `ros2 topic pub --once /servo/task std_msgs/msg/String "{data: '{task: pick:C-BS:output, machine: [-1.5, 1.475, 0.0]}'}"`
+    """
+    import os
+
+    _check_range("--score", score, 0, 1)
+    _check_range("--duration", duration, 0)
+    if transport not in ("auto", "dds", "rclpy"):
+        raise DetservoError(f"--transport must be auto, dds or rclpy, not {transport!r}")
+    try:
+        from detservo.ros2.config import default_config_path, load_node_config
+    except ImportError as exc:
+        raise DetservoError(
+            f"the ros2 extra is not installed ({exc.name} missing): pip install 'detservo[ros2]'"
+        ) from None
+    if print_config:
+        typer.echo(default_config_path().read_text(encoding="utf-8"), nl=False)
+        return
+    if domain is None:
+        env = os.environ.get("ROS_DOMAIN_ID", "0") or "0"
+        if not env.isdigit():
+            raise DetservoError(f"ROS_DOMAIN_ID must be a number 0-232, got {env!r}")
+        domain = int(env)
+    if not 0 <= domain <= 232:
+        raise DetservoError(f"--domain must be 0-232, got {domain}")
+    if model != "external" and not model.endswith(".onnx"):
+        raise DetservoError(f"--model must be an exported .onnx or 'external', got {model!r}")
+    from detservo.ros2.node import build_node
+    from detservo.ros2.rclpy_node import rclpy_available
+
+    cfg = load_node_config(config)
+    if transport == "rclpy" and not rclpy_available():
+        raise DetservoError("--transport rclpy: rclpy does not import (source a ROS 2 install)")
+    use_rclpy = transport == "rclpy" or (transport == "auto" and rclpy_available())
+    node = build_node(cfg, robot, model, score, log=lambda line: typer.echo(line, err=True))
+    typer.echo(
+        f"detservo ros2: {'rclpy' if use_rclpy else 'Cyclone DDS'}, domain {domain}, "
+        f"task requests on /{cfg.topics.task.name}",
+        err=True,
+    )
+    if use_rclpy:
+        from detservo.ros2.rclpy_node import spin_rclpy
+
+        spin_rclpy(node, cfg, domain, duration)
+        return
+    import time
+
+    from detservo.ros2.dds import node_endpoints, spin
+
+    ends = node_endpoints(cfg, domain)
+    spin(node, ends, until=None if duration is None else time.monotonic() + duration)
+
+
 @app.command("calibrate")
 def calibrate_cmd(
     model: Annotated[Path, typer.Option("--model", "-m", help="Exported model (.onnx).")],
