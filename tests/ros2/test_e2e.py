@@ -6,6 +6,7 @@ import multiprocessing as mp
 import os
 import random
 import threading
+from pathlib import Path
 
 import pytest
 
@@ -20,6 +21,7 @@ from detservo.sim.attempt import run_sim
 from detservo.sim.profile import load_profile
 
 TASK, START = "pick:C-BS:output", 3
+MODEL = Path(__file__).resolve().parents[2] / "export" / "ssdlite-rcll.onnx"
 DT = load_robot().base.control_period_s
 
 
@@ -30,9 +32,9 @@ def domain(monkeypatch):
     return random.Random(os.getpid() ^ id(monkeypatch)).randrange(1, 230)
 
 
-def pick_over_dds(domain: int, latency_s: float):
+def pick_over_dds(domain: int, latency_s: float, model: str = "external"):
     cfg = load_node_config()
-    node = build_node(cfg, log=lambda line: None)
+    node = build_node(cfg, model=model, log=lambda line: None, threads=1)
     seen = []  # (t, frame_time) of each servo step
     step = node.servo.step
 
@@ -48,7 +50,9 @@ def pick_over_dds(domain: int, latency_s: float):
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
     robot = ctx.Process(
-        target=robot_process, args=(queue, TASK, START, domain), kwargs={"latency_s": latency_s}
+        target=robot_process,
+        args=(queue, TASK, START, domain),
+        kwargs={"latency_s": latency_s, "frames": model != "external"},
     )
     robot.start()
     try:
@@ -63,9 +67,9 @@ def pick_over_dds(domain: int, latency_s: float):
     return log, seen
 
 
-def reference(latency_s: float):
+def reference(latency_s: float, model: str = "oracle"):
     prof = load_profile("ideal").with_latency(latency_s, True)
-    res, _ = run_sim("oracle", TASK, START, profile=prof)
+    res, _ = run_sim(model, TASK, START, profile=prof)
     return res
 
 
@@ -96,3 +100,12 @@ def test_delayed_camera_is_triangulated_at_its_stamp(domain):
     # the first ceil(L / dt) cycles have no frame yet; then each frame is L old
     assert len(seen) - len(with_frame) == 4
     assert all(abs((t - ft) - latency) < 1e-6 for t, ft in with_frame)
+
+
+@pytest.mark.slow
+def test_pick_over_dds_on_camera_images_with_the_shipped_model(domain):
+    """The robot publishes its rendered frames (sensor_msgs/Image, rgb8); the node runs
+    export/ssdlite-rcll.onnx on them, as detservo sim --model does in-process."""
+    dds, seen = pick_over_dds(domain, 0.0, model=str(MODEL))
+    assert_same_attempt(dds, reference(0.0, str(MODEL)))
+    assert all(ft is not None and abs(ft - t) < 1e-6 for t, ft in seen)

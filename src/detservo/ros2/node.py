@@ -333,10 +333,11 @@ def build_node(
     model: str = "external",
     score: float | None = None,
     log: Callable[[str], None] = print,
+    threads: int | None = None,
 ) -> ServoNode:
     """The node with ``robot`` (a RobotConfig, YAML path or shipped name) and ``model``:
     an exported ``.onnx`` (run on the camera frames) or ``"external"`` (detections come
-    on ``detections_in``; the RCLL classes)."""
+    on ``detections_in``; the RCLL classes). ``threads``: onnxruntime's (default all cores)."""
     from detservo.servo.api import RCLL_CLASSES
 
     if model == "external":
@@ -344,6 +345,6 @@ def build_node(
         return ServoNode(cfg, servo, log=log)
     from detservo.servo.detector import Detector
 
-    det = Detector(model, colour="BGR", score_threshold=score)
+    det = Detector(model, colour="BGR", score_threshold=score, threads=threads)
     servo = VisualServo(robot, classes=det.classes, detector=det)
     return ServoNode(cfg, servo, colour="BGR", log=log)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,6 +57,13 @@ class RemoteServo:
         self.gripper_target: np.ndarray | None = None
         self.result: dict | None = None
         self.cycle_wall_s: list[float] = []
+        self.frames: deque = deque()  # (exposure time, rgb) of frames on their way
+        self.sim = None  # the Simulation, for the exposure time of a frame
+
+    def detect(self, rgb: np.ndarray) -> list:
+        """Keep the frame for the cycle it reaches the servo in (no detections here)."""
+        self.frames.append((self.sim.world_time, rgb))
+        return []
 
     def start(self, task, T_odom_machine, t: float) -> None:
         req = {"task": str(task), "machine": [float(v) for v in T_odom_machine]}
@@ -76,7 +84,10 @@ class RemoteServo:
             [float(v) for v in gripper_position],
         )
         self.ends.publish("joint_states", joints)
-        if frame_time is not None:
+        rgb = self._arrived_frame(frame_time)
+        if rgb is not None:
+            self.ends.publish("image", image_message(rgb, frame_time, self.cfg))
+        elif frame_time is not None:
             dets = [Detection.coerce(d) for d in detections]
             self.ends.publish(
                 "detections_in",
@@ -93,6 +104,13 @@ class RemoteServo:
         out = self._reply(t)
         self.cycle_wall_s.append(time.perf_counter() - t0)
         return out
+
+    def _arrived_frame(self, frame_time: float | None) -> np.ndarray | None:
+        """The kept frame exposed at ``frame_time``; the older ones are dropped."""
+        rgb = None
+        while self.frames and frame_time is not None and self.frames[0][0] <= frame_time + 1e-9:
+            rgb = self.frames.popleft()[1]
+        return rgb
 
     def _reply(self, t: float) -> ServoOutput:
         cmd, fingers, sent, state = np.zeros(3), None, False, None
@@ -138,6 +156,12 @@ class RemoteServo:
         )
 
 
+def image_message(rgb: np.ndarray, t: float, cfg: NodeConfig) -> m.Image:
+    h, w, _ = rgb.shape
+    header = m.Header(m.stamp(t), cfg.frames.camera)
+    return m.Image(header, h, w, "rgb8", 0, 3 * w, np.ascontiguousarray(rgb).tobytes())
+
+
 def run_robot(
     task: str,
     start: int,
@@ -147,9 +171,12 @@ def run_robot(
     protocol: str = "paper-100",
     latency_s: float = 0.0,
     discovery_timeout_s: float = 20.0,
+    frames: bool = False,
 ) -> dict:
-    """One ``detservo sim --model oracle`` attempt with the servo over DDS; returns the
-    sim log (no trace) with ``wall_s`` and ``cycle_wall_s`` (per cycle, publish to reply)."""
+    """One ``detservo sim`` attempt with the servo over DDS; returns the sim log (no
+    trace) with ``wall_s`` and ``cycle_wall_s`` (per cycle, publish to reply).
+    ``frames``: publish rendered camera frames for a node that runs a model (``detservo
+    sim --model MODEL.onnx``); else the oracle's detections (``--model oracle``)."""
     from detservo.ros2.config import load_node_config
     from detservo.scene.layout import load_layout
     from detservo.servo.robot import load_robot
@@ -158,7 +185,8 @@ def run_robot(
     from detservo.sim.simulation import Simulation
 
     cfg = load_node_config(config)
-    ends = Endpoints(cfg, domain_id, ROBOT_READS, ROBOT_WRITES)
+    writes = (*ROBOT_WRITES, "image") if frames else ROBOT_WRITES
+    ends = Endpoints(cfg, domain_id, ROBOT_READS, writes)
     if not ends.wait_matched(discovery_timeout_s):
         raise DetservoError(f"no servo node found in DDS domain {domain_id}")
     time.sleep(0.3)  # the node's side of the discovery completes too
@@ -173,10 +201,11 @@ def run_robot(
         robot=load_robot(None),
         cfg=sim_cfg,
         seed=seed,
-        detector="oracle",
+        detector=(lambda rgb: []) if frames else "oracle",  # frames: the node detects
         start_index=start,
     )
     remote = RemoteServo(cfg, ends)
+    remote.sim = sim
     sim.controller = remote
     t0 = time.perf_counter()
     res = sim.run()

@@ -329,6 +329,11 @@ class Simulation:
         T = spots[key] @ make_T(t=(j[0], j[1], 0.0))
         self.wp = add_workpiece(self.world, T, base="red")
 
+    @property
+    def world_time(self) -> float:
+        """The time (s) the world has been moved on to: a frame rendered now is exposed then."""
+        return self._t_world
+
     def true_support(self) -> np.ndarray:
         """The task's true support point (world): the workpiece's bottom centre for a
         pick, the face's support point of :class:`MachineGeometry` for a put."""
