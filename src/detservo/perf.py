@@ -24,6 +24,7 @@ PERF_MODULES: dict[str, str] = {
     "servo": "detservo.servo.perf",
     "sim": "detservo.sim.perf",
     "export": "detservo.export.perf",
+    "ros2": "detservo.ros2.perf",
 }
 
 

@@ -130,13 +130,25 @@ def node_endpoints(cfg: NodeConfig, domain_id: int) -> Endpoints:
     return Endpoints(cfg, domain_id, cfg.roles("in"), cfg.roles("out"))
 
 
-def spin(node: ServoNode, ends: Endpoints, stop: threading.Event | None = None, until=None):
+def spin(
+    node: ServoNode,
+    ends: Endpoints,
+    stop: threading.Event | None = None,
+    until: float | None = None,
+    cycle_s: list[float] | None = None,
+):
     """Hand every sample to ``node`` and publish what it returns, until ``stop`` is set
-    or the monotonic time ``until`` passes."""
+    or the monotonic time ``until`` passes. ``cycle_s``: gets the wall time (s) from
+    taking the samples to the last write, of each wake-up that ran a cycle."""
     stop = stop or threading.Event()
     while not stop.is_set() and (until is None or time.monotonic() < until):
         ends.wait(0.1)
+        t0 = time.perf_counter()
+        cycled = False
         for role, msg in ends.take():
             for out_role, out_msg in node.receive(role, msg):
+                cycled = cycled or out_role == "state"
                 if out_role in ends.writers:
                     ends.publish(out_role, out_msg)
+        if cycled and cycle_s is not None:
+            cycle_s.append(time.perf_counter() - t0)

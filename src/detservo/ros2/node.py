@@ -105,7 +105,7 @@ def decode_image(msg: m.Image, colour: str) -> np.ndarray:
     rows = np.frombuffer(msg.data, dtype=np.uint8, count=step * h).reshape(h, step)
     frame = rows[:, : 3 * w].reshape(h, w, 3)
     if msg.encoding[:3].upper() != colour:
-        frame = frame[:, :, ::-1]
+        return cv2.cvtColor(frame, cv2.COLOR_RGB2BGR)  # the same swap either way
     return np.ascontiguousarray(frame)
 
 
@@ -115,7 +115,7 @@ def decode_compressed(msg: m.CompressedImage, colour: str) -> np.ndarray:
     frame = cv2.imdecode(buf, cv2.IMREAD_COLOR) if buf.size else None
     if frame is None:
         raise DetservoError(f"compressed image (format {msg.format!r}) could not be decoded")
-    return frame if colour == "BGR" else np.ascontiguousarray(frame[:, :, ::-1])
+    return frame if colour == "BGR" else cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
 
 
 def encode_detections(dets, names, stamp_s: float, frame_id: str) -> m.Detection2DArray:
@@ -184,6 +184,7 @@ class ServoNode:
         self.nav_status = "active"
         self.sent_goal = None
         self.step_s: list[float] = []  # wall time of VisualServo.step per cycle
+        self.detect_s: list[float] = []  # wall time of the detector per frame
         self.cycle_s: list[float] = []  # wall time of the whole cycle (step included)
 
     # ------------------------------------------------------------------ inputs
@@ -257,7 +258,9 @@ class ServoNode:
         frame_time, dets = None, []
         if self.frame is not None:
             frame_time, image = self.frame
+            t_detect = time.perf_counter()
             dets = self.servo.detect(image)
+            self.detect_s.append(time.perf_counter() - t_detect)
         elif self.external is not None:
             frame_time, dets = self.external
         self.frame = self.external = None
