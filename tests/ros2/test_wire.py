@@ -15,6 +15,7 @@ from cyclonedds.idl import IdlStruct
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from detservo.ros2 import msgs as m
+from detservo.ros2.rclpy_node import from_ros, struct_of
 
 LONG = "x" * 70_000
 UNICODE = "Wörkpiece ✓ 日本語 ☃"
@@ -42,7 +43,7 @@ def to_rosbags(value, store):
             kwargs[f.name] = to_rosbags(v, store)
         elif isinstance(v, bytes):
             kwargs[f.name] = np.frombuffer(v, dtype=np.uint8)
-        elif isinstance(v, list) and v and isinstance(v[0], IdlStruct):
+        elif isinstance(v, list) and struct_of(f.type) is not None:
             kwargs[f.name] = [to_rosbags(x, store) for x in v]
         elif isinstance(v, list) and (not v or isinstance(v[0], float)):
             if f.name == "name":  # JointState.name: strings
@@ -150,11 +151,7 @@ def test_nested_types_follow_the_definitions(store):
         assert [f.name for f in dataclasses.fields(cls)] == [
             n for n, _ in store.fielddefs[name][1]
         ], name
-        for f in dataclasses.fields(cls):
-            meta = getattr(f.type, "__metadata__", ())  # Annotated[..., sequence[T]]
-            inner = meta[0].subtype if meta and hasattr(meta[0], "subtype") else f.type
-            if isinstance(inner, type) and issubclass(inner, IdlStruct):
-                todo.append(inner)
+        todo += [struct_of(f.type) for f in dataclasses.fields(cls) if struct_of(f.type)]
     assert {"builtin_interfaces/msg/Time", "vision_msgs/msg/Pose2D"} <= seen
 
 
@@ -167,3 +164,11 @@ def test_stamp_round_trip():
     for t in (0.0, 0.066, 12.345678901, 1e6 + 0.5):
         assert abs(m.seconds(m.stamp(t)) - t) < 1e-9
     assert m.stamp(1.9999999999) == m.Time(2, 0)
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_rclpy_adapter_reads_ros_messages_field_by_field(name, store):
+    """rosbags' message objects have ROS 2's field names, as rclpy's do."""
+    value = CASES[name]
+    back = from_ros(to_rosbags(value, store), type(value))
+    assert bytes(back.serialize()) == bytes(value.serialize())

@@ -8,8 +8,9 @@ order) for :class:`~detservo.ros2.node.ServoNode`, and the node's messages back.
 ``rclpy`` is imported only here, only when this transport runs; nothing else needs it.
 
 What is tested where: the DDS wire (type names, CDR bytes, topics, QoS) and the node
-over Cyclone DDS, in this repository; this adapter runs only where rclpy exists and is
-not exercised by the test suite.
+over Cyclone DDS, in this repository; of this adapter, :func:`from_ros` on rosbags'
+messages (the same field names as rclpy's); :func:`to_ros` and :func:`spin_rclpy` run
+only where rclpy exists and are not exercised by the test suite.
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ def from_ros(msg, cls: type):
         elif isinstance(v, str | int | float):
             kwargs[f.name] = v
         else:  # array.array, numpy arrays, lists of numbers or strings
-            kwargs[f.name] = list(v)
+            kwargs[f.name] = v.tolist() if hasattr(v, "tolist") else list(v)
     return cls(**kwargs)
 
 
