@@ -13,7 +13,8 @@ simulated robot in a second process and participant, lockstep over loopback DDS
   same attempt).
 
 With the oracle (the robot publishes the detections) and, unless ``quick``, with the
-shipped model on the rendered frames (the robot publishes 640x480 rgb8 images).
+shipped model on the rendered frames (the robot publishes 640x480 rgb8 images; run
+from the repository root, where ``export/ssdlite-rcll.onnx`` is).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ import numpy as np
 from detservo.perf import PerfRow
 
 TASK, START = "pick:C-BS:output", 3
-MODEL = Path(__file__).resolve().parents[3] / "export" / "ssdlite-rcll.onnx"
+MODEL = Path("export/ssdlite-rcll.onnx")  # the shipped model, from the repository root
 
 
 def measure(model: str = "external", domain: int | None = None) -> dict:
@@ -88,9 +89,10 @@ def measure(model: str = "external", domain: int | None = None) -> dict:
 
 def run(quick: bool = False) -> list[PerfRow]:
     rows = []
-    for label, model in [("oracle", "external"), ("ssdlite-rcll.onnx", str(MODEL))][
-        : 1 if quick else 2
-    ]:
+    runs = [("oracle", "external")]
+    if not quick and MODEL.exists():
+        runs.append(("ssdlite-rcll.onnx", str(MODEL)))
+    for label, model in runs:
         r = measure(model)
         what = f"{label}; {r['cycles']} cycles of one pick, loopback DDS, 1 thread"
         rows += [
