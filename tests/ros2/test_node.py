@@ -247,3 +247,15 @@ def test_external_detections_round_trip_and_unknown_class():
     msg.detections[0].bbox.size_x = math.nan
     assert node.receive("detections_in", msg) == []
     assert "not a finite box" in log[-1]
+
+
+def test_a_detector_that_raises_is_logged_and_the_node_goes_on():
+    def detector(frame):
+        raise RuntimeError("model crashed\nwith a second line")
+
+    node, log, calls = started(detector)
+    node.receive("image", image_msg(np.zeros((4, 4, 3), np.uint8), "rgb8", t=0.0))
+    assert node.receive("odometry", odometry(0.0)) == []
+    assert log[-1] == "failed on odometry message (RuntimeError: model crashed); the node goes on"
+    out = node.receive("odometry", odometry(0.066))  # no frame this time: a normal cycle
+    assert roles(out)[-1] == "state" and calls[-1][3]["detections"] == []

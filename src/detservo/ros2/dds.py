@@ -77,6 +77,7 @@ class Endpoints:
         self.readers: dict[str, DataReader] = {}
         self.writers: dict[str, DataWriter] = {}
         self.waitset = WaitSet(self.participant)
+        self.undecodable: dict[str, int] = {}  # role -> takes that failed to deserialize
         topics: dict[str, Topic] = {}
         for role in list(read_roles) + list(write_roles):
             spec = getattr(cfg.topics, role)
@@ -101,7 +102,12 @@ class Endpoints:
         """Every sample waiting, ``(role, message)``, in the order they were written."""
         got = []
         for k, (role, reader) in enumerate(self.readers.items()):
-            for s in reader.take(N=256):
+            try:
+                samples = reader.take(N=256)
+            except Exception:  # a sample this type cannot deserialize: counted, dropped
+                self.undecodable[role] = self.undecodable.get(role, 0) + 1
+                continue
+            for s in samples:
                 info = getattr(s, "sample_info", None)
                 if info is not None and info.valid_data:
                     got.append((info.source_timestamp, k, role, s))

@@ -33,7 +33,8 @@ A task request (``task``, std_msgs/String) is JSON or YAML,
 odom frame, m and rad); it starts at the next cycle. Anything the node cannot use (a
 malformed request, an image of an unsupported encoding, a joint state without the
 gripper's joints, a detection of an unknown class) is logged as one line and dropped;
-the node keeps running.
+so is a message whose handling fails otherwise (a detector that raises): the node keeps
+running.
 """
 
 from __future__ import annotations
@@ -195,6 +196,10 @@ class ServoNode:
         except DetservoError as exc:
             self.log(f"rejected {role} message: {exc}")
             return self._rejection(role, str(exc))
+        except Exception as exc:  # the node outlives a message it cannot handle
+            why = f"{type(exc).__name__}: {exc}".splitlines()[0]
+            self.log(f"failed on {role} message ({why}); the node goes on")
+            return self._rejection(role, why)
 
     def _rejection(self, role: str, why: str) -> Outgoing:
         if role != "task":
@@ -256,14 +261,15 @@ class ServoNode:
             return out
         grip = self.gripper if self.gripper is not None else np.full(3, np.nan)
         frame_time, dets = None, []
-        if self.frame is not None:
-            frame_time, image = self.frame
+        frame, external = self.frame, self.external
+        self.frame = self.external = None  # each frame is used once, whatever happens
+        if frame is not None:
+            frame_time, image = frame
             t_detect = time.perf_counter()
             dets = self.servo.detect(image)
             self.detect_s.append(time.perf_counter() - t_detect)
-        elif self.external is not None:
-            frame_time, dets = self.external
-        self.frame = self.external = None
+        elif external is not None:
+            frame_time, dets = external
         t_step = time.perf_counter()
         res = self.servo.step(
             t, odom_pose, grip, detections=dets, nav_status=self.nav_status, frame_time=frame_time
