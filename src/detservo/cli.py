@@ -1266,6 +1266,8 @@ def ros2_cmd(
         raise DetservoError(f"--transport must be auto, dds or rclpy, not {transport!r}")
     try:
         from detservo.ros2.config import default_config_path, load_node_config
+        from detservo.ros2.node import build_node
+        from detservo.ros2.rclpy_node import rclpy_available
     except ImportError as exc:
         raise DetservoError(
             f"the ros2 extra is not installed ({exc.name} missing): pip install 'detservo[ros2]'"
@@ -1282,9 +1284,6 @@ def ros2_cmd(
         raise DetservoError(f"--domain must be 0-232, got {domain}")
     if model != "external" and not model.endswith(".onnx"):
         raise DetservoError(f"--model must be an exported .onnx or 'external', got {model!r}")
-    from detservo.ros2.node import build_node
-    from detservo.ros2.rclpy_node import rclpy_available
-
     cfg = load_node_config(config)
     if transport == "rclpy" and not rclpy_available():
         raise DetservoError("--transport rclpy: rclpy does not import (source a ROS 2 install)")
