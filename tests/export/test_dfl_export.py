@@ -93,3 +93,41 @@ def test_training_on_from_its_export_rebuilds_the_network(dfl_export, dfl_checkp
         ours, theirs = rebuilt.points_outputs(x), original.points_outputs(x)
     torch.testing.assert_close(ours[0], theirs[0], atol=1e-3, rtol=1e-4)
     torch.testing.assert_close(ours[1], theirs[1], atol=1e-5, rtol=1e-4)
+
+
+def test_its_export_for_other_classes_keeps_features_and_boxes_and_starts_the_class_branches_afresh(
+    dfl_export, toy_ds, tmp_path
+):
+    """A dataset of other classes (same count, other names) with ``other_classes:
+    new_head``: every layer of the per-level class branches starts from the fresh model's
+    initialisation, never from scores learnt for classes that happen to share an index;
+    the box branches and the backbone come from the file."""
+    import shutil
+
+    from detservo.datasets.canonical import load
+    from detservo.training.init_weights import init_weights
+    from detservo.training.registry import build_model
+    from tests.training.test_training import recipe
+
+    path, _ = dfl_export
+    other = tmp_path / "other"
+    shutil.copytree(toy_ds, other)
+    spec = other / "dataset.yaml"
+    names = load(other).class_names
+    text = spec.read_text()
+    for n in names:
+        text = text.replace(f"name: {n}", f"name: other-{n}")
+    spec.write_text(text)
+    ds = load(other)
+    assert ds.class_names != names and len(ds.class_names) == len(names)
+    torch.manual_seed(1)
+    model = build_model(NAME, len(names), INPUT)
+    fresh = {k: v.clone() for k, v in model.state_dict().items()}
+    rec = recipe(model=NAME, input_size=INPUT, weights=str(path), other_classes="new_head")
+    init_weights(model, rec, ds, explicit_train=False)
+    ours = model.state_dict()
+    scores = [k for k in ours if k.startswith("head.classification.") and ours[k].dim() > 1]
+    boxes = [k for k in ours if k.startswith("head.regression.") and ours[k].dim() > 1]
+    assert scores and boxes
+    assert all(torch.equal(ours[k], fresh[k]) for k in scores)
+    assert not any(torch.equal(ours[k], fresh[k]) for k in boxes)

@@ -88,9 +88,14 @@ def _check_classes(
     return True
 
 
-CLASS_HEAD_KEYS = ("classification_head", "roi_heads.box_predictor.cls_score")
+CLASS_HEAD_KEYS = (
+    "classification_head",
+    "head.classification.",
+    "roi_heads.box_predictor.cls_score",
+)
 """Parameter-name parts of the class head (SSD, RetinaNet, FCOS: every layer of the
-classification head; Faster R-CNN: the class scoring layer)."""
+classification head; the distribution-edge detector: every layer of its per-level class
+branches; Faster R-CNN: the class scoring layer)."""
 
 
 def without_class_head(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
