@@ -270,6 +270,7 @@ def test_a_graph_of_the_cards_layout_loads_and_runs(tmp_path, shipped, inputs, o
         EXPORT / "candidates" / "ssdlite-rcll-step8.onnx",
         EXPORT / "candidates" / "dfl-rcll-step8.onnx",
         EXPORT / "candidates" / "dfl-rcll-step9.onnx",
+        EXPORT / "candidates" / "dfl-rcll-step10.onnx",
     ],
 )
 def test_the_shipped_models_load(shipped):
