@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -35,21 +36,28 @@ from detservo.training.dfl_detector import REG_MAX, STRIDES, level_points
 from detservo.training.task_aligned import candidates
 
 
-def point_reach(boxes: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
-    """For boxes (N, 4) xyxy in the pixels of a ``width`` x ``height`` input: (N,) bool,
-    the box holds a point centre it may train; (N,) the ceiling IoU* (1 where it holds
-    one: its own distances can reach every edge)."""
+@lru_cache(maxsize=8)
+def input_points(width: int, height: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Every level's point centres (P, 2) and strides (P,) for a ``width`` x ``height`` input."""
     points, strides = [], []
     for s in STRIDES:
         p = level_points(-(-height // s), -(-width // s), s)
         points.append(p)
         strides.append(torch.full((len(p),), float(s)))
-    pts, strd = torch.cat(points), torch.cat(strides)
+    return torch.cat(points), torch.cat(strides)
+
+
+def point_reach(boxes: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """For boxes (N, 4) xyxy in the pixels of a ``width`` x ``height`` input: (N,) bool,
+    the box holds a point centre it may train; (N,) the ceiling IoU* (1 where it holds
+    one: its own distances can reach every edge)."""
+    pts, strd = input_points(width, height)
     found = candidates(pts, strd, torch.as_tensor(boxes, dtype=torch.float32), REG_MAX).numpy()
+    centres = pts.numpy()
     held = np.zeros(len(boxes), dtype=bool)
     ceiling = np.ones(len(boxes))
     for k, (g, row) in enumerate(zip(boxes, found, strict=True)):
-        p = pts.numpy()[row]
+        p = centres[row]
         inside = (p[:, 0] > g[0]) & (p[:, 0] < g[2]) & (p[:, 1] > g[1]) & (p[:, 1] < g[3])
         if inside.any():
             held[k] = True

@@ -243,6 +243,19 @@ def _render_pinhole(world, camera, settings, width, height, cx, cy, offset) -> R
             if uv is not None and inst in labelled:
                 hull_points.setdefault(inst, []).append(uv)
 
+    def emit_quads(quads, normals, colour, instance, surface):
+        """Draw one primitive's quads (world frame, normals (k, 3)), shaded by the light."""
+        shades = ambient + (1.0 - ambient) * np.maximum(0.0, normals @ light)
+        emit_batch(
+            quads @ R.T + t,
+            normals @ R.T,
+            shades[:, None] * colour,
+            [instance] * len(quads),
+            normals,
+            colour,
+            surface,
+        )
+
     nb = comp.n_boxes
     vis_boxes = np.flatnonzero(visible[:nb])
     if len(vis_boxes):
@@ -267,31 +280,13 @@ def _render_pinhole(world, camera, settings, width, height, cx, cy, offset) -> R
         if isinstance(prim, Sphere):
             colour = np.asarray(prim.colour)
             for quads, normals in sphere_geometry(prim, eye, camera.fx):
-                shades = ambient + (1.0 - ambient) * np.maximum(0.0, normals @ light)
-                emit_batch(
-                    quads @ R.T + t,
-                    normals @ R.T,
-                    shades[:, None] * colour,
-                    [prim.instance] * len(quads),
-                    normals,
-                    colour,
-                    sid,
-                )
+                emit_quads(quads, normals, colour, prim.instance, sid)
             continue
         if isinstance(prim, Cylinder):
             quads, normals, cap, cap_normal = cylinder_geometry(prim, eye, camera.fx)
             colour = np.asarray(prim.colour)
             if len(quads):
-                shades = ambient + (1.0 - ambient) * np.maximum(0.0, normals @ light)
-                emit_batch(
-                    quads @ R.T + t,
-                    normals @ R.T,
-                    shades[:, None] * colour,
-                    [prim.instance] * len(quads),
-                    normals,
-                    colour,
-                    sid,
-                )
+                emit_quads(quads, normals, colour, prim.instance, sid)
             if cap is not None:
                 sh = ambient + (1.0 - ambient) * max(0.0, float(cap_normal @ light))
                 emit(
