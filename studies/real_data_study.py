@@ -1,12 +1,19 @@
 """The paper's claim on a team's own images: does a pretrained base need fewer of them?
 
 For each training-set size K (a seeded sample of K images of the dataset's train split,
-each smaller sample inside the larger ones) two arms get the same budget of images seen:
+each smaller sample inside the larger ones) every arm gets the same budget of images seen:
 
-- ``base``: the shipped fast tier (``--base``, an exported SSD model) fine-tuned with
-  ``training/finetune.yaml``: its features and box regression kept, a new class head;
+- one arm per ``--base NAME=MODEL`` (an export): the fine-tuning recipe (``--recipe``,
+  ``training/finetune.yaml`` for the shipped SSDlite, ``training/finetune-dfl.yaml`` for
+  the distribution-edge design) from that model: its features and box regression kept, a
+  new class head;
 - ``random``: the same recipe from random weights (``weights: none``) at the from-scratch
   rate of ``training/fast.yaml``.
+
+``--test-days D ...`` makes the second split, transfer rather than memory: every image of
+the dataset's folders whose first part (the day, ``20220716/r4``) is one of D is a test
+image, every other image a training image (val unused), so no test frame shares a day
+with a training frame.
 
 Every run has the same schedule: the K images are listed cyclically ``--epoch-images``
 times per epoch, so each run takes ``--epochs`` epochs of the same number of steps,
@@ -20,6 +27,11 @@ results.json are kept, so the study can be stopped and run again.
     detservo data split datasets/msl --by-folder
     python studies/real_data_study.py --data datasets/msl --out runs/real-data \\
         --sizes 25 50 100 200 all --epochs 5
+    python studies/real_data_study.py --data datasets/msl --out runs/real-data-dfl \\
+        --recipe training/finetune-dfl.yaml \\
+        --base general=export/candidates/dfl-general.onnx \\
+        --base rcll=export/candidates/dfl-rcll-step10.onnx --sizes all
+    python studies/real_data_study.py ... --test-days 20190606 20230709 --sizes 200
 """
 
 from __future__ import annotations
@@ -76,6 +88,41 @@ def subset(src: Path, dst: Path, k: int, epoch_images: int, seed: int) -> None:
     )
 
 
+def days_split(src: Path, dst: Path, test_days: list[str]) -> tuple[int, int]:
+    """Write ``dst``: every image of ``src`` (all splits pooled) whose folder's first part
+    is in ``test_days`` in test, every other image in train. Returns (train, test) counts."""
+    pooled_images, pooled_anns, categories = [], [], None
+    for path in sorted((src / "annotations").glob("*.json")):
+        coco = json.loads(path.read_text())
+        categories = coco["categories"]
+        offset = len(pooled_images)
+        ids = {}
+        for img in coco["images"]:
+            ids[img["id"]] = offset + len(ids) + 1
+            pooled_images.append({**img, "id": ids[img["id"]]})
+        pooled_anns += [{**a, "image_id": ids[a["image_id"]]} for a in coco["annotations"]]
+    days = {Path(img["file_name"]).parts[0] for img in pooled_images}
+    unknown = sorted(set(test_days) - days)
+    if unknown:
+        raise SystemExit(f"--test-days {unknown}: no such folder in {src} ({sorted(days)})")
+    is_test = {img["id"]: Path(img["file_name"]).parts[0] in test_days for img in pooled_images}
+    if dst.exists():
+        shutil.rmtree(dst)
+    (dst / "annotations").mkdir(parents=True)
+    (dst / "images").symlink_to((src / "images").resolve())
+    shutil.copy(src / "dataset.yaml", dst / "dataset.yaml")
+    counts = []
+    for name, want in (("train", False), ("test", True)):
+        images = [img for img in pooled_images if is_test[img["id"]] == want]
+        anns = [a for a in pooled_anns if is_test[a["image_id"]] == want]
+        for k, a in enumerate(anns, start=1):
+            a["id"] = k
+        coco = {"images": images, "annotations": anns, "categories": categories}
+        (dst / "annotations" / f"{name}.json").write_text(json.dumps(coco))
+        counts.append(len(images))
+    return counts[0], counts[1]
+
+
 def score(checkpoint: Path, ds: Dataset) -> dict:
     """Darknet-style mAP and per-class AP at IoU 0.5 and 0.75 on ``ds``'s test split."""
     model, _ = load_torch_model(checkpoint, score_threshold=0.001, max_detections=100)
@@ -89,12 +136,12 @@ def score(checkpoint: Path, ds: Dataset) -> dict:
     }
 
 
-def arm_recipe(arm: str, base: Path, epochs: int):
-    """The fine-tuning recipe with the base's weights, or from random weights at the
-    from-scratch rate; ``epochs`` epochs, no early stop."""
-    recipe = load_recipe(FINETUNE)
-    common = dict(epochs=epochs, patience=10**6)
-    if arm == "base":
+def arm_recipe(recipe_path: Path, base: Path | None, epochs: int):
+    """The fine-tuning recipe with the base's weights, or (``base`` None) from random
+    weights at the from-scratch rate; ``epochs`` epochs, no early stop."""
+    recipe = load_recipe(recipe_path)
+    common = dict(epochs=epochs, patience=100_000)
+    if base is not None:
         return recipe.replace(weights=str(base), **common)
     scratch = load_recipe(SCRATCH)
     return recipe.replace(
@@ -105,7 +152,7 @@ def arm_recipe(arm: str, base: Path, epochs: int):
     )
 
 
-def table(results: dict, sizes: list[str], names: list[str]) -> str:
+def table(results: dict, sizes: list[str], arms: list[str], names: list[str]) -> str:
     lines = [
         "| train images | arm | seconds | mAP@0.5 | mAP@0.75 | "
         + " | ".join(f"{n} @0.5 / @0.75" for n in names)
@@ -113,7 +160,7 @@ def table(results: dict, sizes: list[str], names: list[str]) -> str:
         "|---|---|---:|---:|---:|" + "---:|" * len(names),
     ]
     for k in sizes:
-        for arm in ("base", "random"):
+        for arm in arms:
             row = results["runs"].get(f"{arm}-{k}")
             if row is None:
                 continue
@@ -135,20 +182,40 @@ def table(results: dict, sizes: list[str], names: list[str]) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, required=True, help="a dataset split by folder")
-    ap.add_argument("--base", type=Path, default=ROOT / "export" / "ssdlite-rcll.onnx")
+    ap.add_argument("--recipe", type=Path, default=FINETUNE, help="the fine-tuning recipe")
+    ap.add_argument(
+        "--base",
+        action="append",
+        metavar="NAME=MODEL",
+        help="an arm fine-tuned from MODEL (repeatable; default base=export/ssdlite-rcll.onnx)",
+    )
+    ap.add_argument("--no-random", action="store_true", help="leave out the random-weights arm")
+    ap.add_argument("--test-days", nargs="+", help="the transfer split (module docstring)")
     ap.add_argument("--out", type=Path, default=Path("runs/real-data"))
     ap.add_argument("--sizes", nargs="+", default=["25", "50", "100", "200", "all"])
-    ap.add_argument("--arms", nargs="+", default=["base", "random"], choices=["base", "random"])
     ap.add_argument("--epochs", type=int, default=5)
     ap.add_argument("--epoch-images", type=int, default=320, help="images listed per epoch")
     ap.add_argument("--seed", type=int, default=0, help="seed of the training-image draw")
     args = ap.parse_args()
+    bases: dict[str, Path | None] = {}
+    for item in args.base or [f"base={ROOT / 'export' / 'ssdlite-rcll.onnx'}"]:
+        name, sep, model = item.partition("=")
+        if not sep or not name or name == "random":
+            raise SystemExit(f"--base {item!r}: give NAME=MODEL (NAME not 'random')")
+        bases[name] = Path(model)
+    if not args.no_random:
+        bases["random"] = None
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.test_days:
+        src = args.data
+        args.data = args.out / "days-split"
+        n_train, n_test = days_split(src, args.data, args.test_days)
+        print(f"{args.data}: train {n_train} images, test {n_test} (days {args.test_days})")
     ds = load(args.data)
     n_train = len(ds["train"])
     results_path = args.out / "results.json"
     results = json.loads(results_path.read_text()) if results_path.exists() else {"runs": {}}
-    batch = load_recipe(FINETUNE).batch_size
+    batch = load_recipe(args.recipe).batch_size
     results.update(
         args={k: str(v) for k, v in vars(args).items()},
         epoch_images=args.epoch_images,
@@ -160,14 +227,14 @@ def main() -> None:
         k = n_train if k_text == "all" else min(int(k_text), n_train)
         data = args.out / f"data-{k_text}"
         subset(args.data, data, k, args.epoch_images, args.seed)
-        for arm in args.arms:
+        for arm, base in bases.items():
             key = f"{arm}-{k_text}"
             if key in results["runs"]:
                 continue
             run = args.out / key
             if run.exists():
                 shutil.rmtree(run)
-            recipe = arm_recipe(arm, args.base, args.epochs)
+            recipe = arm_recipe(args.recipe, base, args.epochs)
             t = time.perf_counter()
             train(data, recipe, run)
             seconds = time.perf_counter() - t
@@ -181,7 +248,7 @@ def main() -> None:
             results["runs"][key] = row
             print(json.dumps({x: row[x] for x in ("images", "arm", "seconds", "map50", "map75")}))
             results_path.write_text(json.dumps(results, indent=2))
-    md = table(results, args.sizes, ds.class_names)
+    md = table(results, args.sizes, list(bases), ds.class_names)
     (args.out / "results.md").write_text(md)
     print(md)
 

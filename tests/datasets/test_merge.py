@@ -63,8 +63,66 @@ def test_merge_refuses_datasets_whose_classes_differ(canonical, tmp_path, cli):
     out = tmp_path / "pool"
     r = cli("data", "merge", canonical, second, "--out", out)
     assert r.code == 1
-    assert len(r.error_lines) == 1 and str(spec_path) in r.err and "classes differ" in r.err
+    assert len(r.error_lines) == 1 and str(spec_path) in r.err and "is not one of" in r.err
     assert not out.exists()
+
+
+def test_merge_maps_a_source_of_fewer_classes_by_name(canonical, tmp_path, cli):
+    """A source whose classes are some of the first's, in another order, keeps every box
+    on the class of the same name."""
+    first_names = load(canonical).class_names
+    second = _second(tmp_path)
+    spec_path = second / "dataset.yaml"
+    spec = yaml.safe_load(spec_path.read_text())
+    assert [c["name"] for c in spec["classes"]] == first_names and len(first_names) >= 2
+    # the second source as if it labelled only the first two classes, listed swapped
+    spec["classes"] = [spec["classes"][1], spec["classes"][0]]
+    spec_path.write_text(yaml.safe_dump(spec))
+    src = load(second)
+    keep_rows = {}
+    for split in src.splits.values():
+        for i, rec in enumerate(split.images):
+            boxes, labels = split.targets(i)
+            if labels.size and labels.max() > 1:
+                continue
+            keep_rows[rec["file_name"]] = sorted(
+                (src.class_names[k], tuple(b))
+                for k, b in zip(labels.tolist(), np.round(boxes, 6).tolist(), strict=True)
+            )
+    # drop the images with boxes of classes the edited spec no longer has
+    import json
+
+    for name in ("train", "val", "test"):
+        path = second / "annotations" / f"{name}.json"
+        if not path.exists():
+            continue
+        coco = json.loads(path.read_text())
+        files = {r["id"]: r["file_name"] for r in coco["images"]}
+        coco["images"] = [r for r in coco["images"] if r["file_name"] in keep_rows]
+        kept = {r["id"] for r in coco["images"]}
+        coco["annotations"] = [a for a in coco["annotations"] if a["image_id"] in kept]
+        coco["categories"] = [
+            {**coco["categories"][k], "name": c["name"]} for k, c in enumerate(spec["classes"])
+        ]
+        path.write_text(json.dumps(coco))
+        assert all(files[a["image_id"]] in keep_rows for a in coco["annotations"])
+    assert keep_rows
+    out = tmp_path / "pool"
+    r = cli("data", "merge", canonical, second, "--out", out)
+    assert r.code == 0, r.err
+    pool = load(out)
+    assert pool.class_names == first_names
+    got = {}
+    for split in pool.splits.values():
+        for i, rec in enumerate(split.images):
+            if rec["file_name"].startswith("other/"):
+                boxes, labels = split.targets(i)
+                got[rec["file_name"][len("other/") :]] = sorted(
+                    (first_names[k], tuple(b))
+                    for k, b in zip(labels.tolist(), np.round(boxes, 6).tolist(), strict=True)
+                )
+    assert got == keep_rows
+    assert cli("data", "validate", out).code == 0
 
 
 def test_merge_refuses_a_source_twice_and_an_existing_output(canonical, tmp_path, cli):

@@ -121,4 +121,27 @@ def test_eval_bad_inputs(exported, toy_ds, tmp_path, cli):
     spec = other / "dataset.yaml"
     spec.write_text(spec.read_text().replace("name: wedge", "name: cone"))
     r = cli("eval", "--model", path, "--data", other, "--split", "val", "--no-speed")
-    assert r.code == 1 and "differ from the dataset's" in r.err and len(r.error_lines) == 1
+    assert r.code == 1 and "lack the dataset's ['cone']" in r.err and len(r.error_lines) == 1
+    assert str(path) in r.err
+
+
+def test_a_model_of_more_classes_is_scored_on_the_dataset_classes():
+    """Model classes [a, b, c] on a dataset labelling [c, a]: a -> 1, c -> 0, b dropped."""
+    import numpy as np
+
+    from detservo.evaluation.model_runners import dataset_class_map, to_coco_results
+    from detservo.export.runtime import RawDetections
+
+    mapping = dataset_class_map(["a", "b", "c"], ["c", "a"])
+    assert mapping == [1, -1, 0]
+    assert dataset_class_map(["a", "b"], ["a", "b"]) is None
+    d = RawDetections(
+        np.array([[0, 0, 10, 10], [1, 1, 5, 5], [2, 2, 8, 9.0]]),
+        np.array([0, 1, 2]),
+        np.array([0.9, 0.8, 0.7]),
+    )
+    got = to_coco_results(7, d, mapping)
+    assert [(r["category_id"], r["bbox"], r["score"]) for r in got] == [
+        (1, [0, 0, 10, 10], 0.9),
+        (0, [2, 2, 6, 7], 0.7),
+    ]

@@ -252,3 +252,26 @@ def test_tiny_reach_ceiling_is_the_hull_iou_by_hand():
     held, ceiling = study.point_reach(boxes, 64, 64)
     assert held.tolist() == [True, False, False]
     np.testing.assert_allclose(ceiling, [1.0, 4 / 9, 36 / 49])
+
+
+def test_a_base_for_more_classes_keeps_each_known_class_scores():
+    """Weights of classes [a, b, c] into a model of [x, c, a, y, b]: every tensor carried
+    and the class rows moved by name, so the new model scores a, b and c as the old one
+    does on the same input, and x, y at the prior."""
+    from detservo.training.dfl_detector import PRIOR
+    from detservo.training.init_weights import class_rows_by_name
+
+    torch.manual_seed(0)
+    old = build_model(NAME, 3, 128).eval()
+    new = build_model(NAME, 5, 128).eval()
+    theirs, ours = ["a", "b", "c"], ["x", "c", "a", "y", "b"]
+    copied, kept = adapt_state_dict(new, class_rows_by_name(old.state_dict(), new, theirs, ours))
+    assert kept == [] and len(copied) == len(new.state_dict())
+    x = torch.rand(1, 3, 128, 160)
+    with torch.no_grad():
+        old_cls = torch.cat([c for c, _, _, _ in old._levels(x)], dim=1)
+        new_cls = torch.cat([c for c, _, _, _ in new._levels(x)], dim=1)
+    for k, name in enumerate(theirs):
+        torch.testing.assert_close(new_cls[..., ours.index(name)], old_cls[..., k])
+    prior = torch.sigmoid(new_cls[..., [0, 3]])
+    assert abs(prior.mean().item() - PRIOR) < 0.01

@@ -338,10 +338,13 @@ COCO_IMAGE_KEYS = {"id", "file_name", "width", "height"}
 COCO_ANNOTATION_KEYS = {"id", "image_id", "category_id", "bbox", "area", "iscrowd", "segmentation"}
 
 
-def copy_split(writer: DatasetWriter, split: Split, prefix: str = "") -> int:
+def copy_split(
+    writer: DatasetWriter, split: Split, prefix: str = "", class_map: list[int] | None = None
+) -> int:
     """Copy a split's images untouched into the writer's split of the same name (with a
     progress bar): image bytes, records and annotation extras; ids are renumbered.
-    ``prefix``: a folder put before each file name. Returns the number of images copied."""
+    ``prefix``: a folder put before each file name; ``class_map``: the writer's class index
+    of each of the split's (None: the same). Returns the number of images copied."""
     from detservo.progress import track
 
     for i in track(range(len(split.images)), f"copy {split.name}"):
@@ -354,7 +357,7 @@ def copy_split(writer: DatasetWriter, split: Split, prefix: str = "") -> int:
             record["width"],
             record["height"],
             xywh_to_xyxy([a["bbox"] for a in anns]),
-            [a["category_id"] for a in anns],
+            [a["category_id"] if class_map is None else class_map[a["category_id"]] for a in anns],
             record_extra={k: v for k, v in record.items() if k not in COCO_IMAGE_KEYS},
             annotation_extras=[
                 {k: v for k, v in a.items() if k not in COCO_ANNOTATION_KEYS} for a in anns

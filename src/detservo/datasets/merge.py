@@ -1,9 +1,10 @@
 """``detservo data merge``: pool canonical datasets into one, split by split.
 
-The sources must name the same classes in the same order with the same physical sizes
-(the class index is the category id, and the sizes travel into the handoff card, so a
-pool of datasets that disagree on either would train a model with wrong labels or wrong
-triangulation). Each split of the output holds that split of every source that has it
+The output has the first source's classes. Every other source's classes must each be one
+of them, with the same name and physical sizes (the sizes travel into the handoff card, so
+a pool that disagreed on them would triangulate wrongly); a source of fewer classes (RCLL
+renders pooled into a dataset that also labels generic shapes) has its category ids
+mapped to the first source's by name. Each split of the output holds that split of every source that has it
 (train with train, val with val...), image bytes and records copied untouched and ids
 renumbered. Images go under a folder named after their source (``SRC.name/...``; the
 source's position is put before the name when two sources share a folder name), so no
@@ -23,24 +24,30 @@ from detservo.errors import DetservoError
 from detservo.outputs import check_not_in_place, dataset_folders
 
 
+def _class_line_of(c) -> str:
+    return f"{c.name} ({c.width} x {c.height} m)" if c.width or c.height else c.name
+
+
 def _class_line(ds: Dataset) -> str:
-    return ", ".join(
-        f"{c.name} ({c.width} x {c.height} m)" if c.width or c.height else c.name
-        for c in ds.classes
-    )
+    return ", ".join(_class_line_of(c) for c in ds.classes)
 
 
-def check_compatible(datasets: Sequence[Dataset]) -> None:
-    """One-line error naming the first source whose classes (names, order, sizes) differ
-    from the first source's."""
-    first = datasets[0]
-    for ds in datasets[1:]:
-        if tuple(ds.classes) != tuple(first.classes):
+def class_map(first: Dataset, ds: Dataset) -> list[int]:
+    """``ds``'s class index -> ``first``'s, by name; a one-line error naming the first class
+    of ``ds`` that ``first`` lacks or sizes differently."""
+    index = {c.name: k for k, c in enumerate(first.classes)}
+    mapping = []
+    for c in ds.classes:
+        k = index.get(c.name)
+        if k is None or first.classes[k] != c:
             raise DetservoError(
-                f"classes differ from {first.root}'s: [{_class_line(ds)}] against "
-                f"[{_class_line(first)}] (names, order and sizes must agree)",
+                f"class {_class_line_of(c)} is not one of {first.root}'s "
+                f"[{_class_line(first)}] (each source's classes must be among the first "
+                "source's, with the same sizes)",
                 where=ds.root / "dataset.yaml",
             )
+        mapping.append(k)
+    return mapping
 
 
 def source_folders(roots: Sequence[Path]) -> list[str]:
@@ -68,7 +75,7 @@ def merge_datasets(
     check_not_in_place(out, roots)
     datasets = [load(r) for r in roots]
     check_not_in_place(out, [folder for ds in datasets for folder in dataset_folders(ds)])
-    check_compatible(datasets)
+    maps = [class_map(datasets[0], ds) for ds in datasets]
     folders = source_folders(roots)
     spec = DatasetSpec(
         name or Path(out).name,
@@ -90,8 +97,8 @@ def merge_datasets(
     )
     counts: dict[str, int] = {}
     with DatasetWriter(out, spec, overwrite=overwrite) as writer:
-        for ds, folder in zip(datasets, folders, strict=True):
+        for ds, folder, mapping in zip(datasets, folders, maps, strict=True):
             for split_name, split in ds.splits.items():
-                n = copy_split(writer, split, prefix=f"{folder}/")
+                n = copy_split(writer, split, prefix=f"{folder}/", class_map=mapping)
                 counts[split_name] = counts.get(split_name, 0) + n
     return counts

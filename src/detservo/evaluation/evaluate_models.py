@@ -92,7 +92,7 @@ def evaluate_models(
 ) -> dict[str, Any]:
     """Run each model on the split, score it, time it; write the output folder if ``out``."""
     from detservo.datasets.canonical import load
-    from detservo.evaluation.model_runners import load_runner, predict_split
+    from detservo.evaluation.model_runners import dataset_class_map, load_runner, predict_split
     from detservo.evaluation.speed import measure_ips
 
     ds = load(data)
@@ -102,15 +102,15 @@ def evaluate_models(
     seen = set()
     for path in models:
         runner = load_runner(path, threads)
-        if runner.class_names != names:
-            raise DetservoError(
-                f"model classes {runner.class_names} differ from the dataset's {names}", where=path
-            )
+        try:
+            class_map = dataset_class_map(runner.class_names, names)
+        except DetservoError as exc:
+            raise DetservoError(exc.problem, where=path) from None
         name = runner.name
         while name in seen:
             name += "'"
         seen.add(name)
-        preds = predict_split(runner, split)
+        preds = predict_split(runner, split, class_map)
         metrics = score_model(split, preds, names, conventions)
         speed = None
         if measure_speed and len(split):

@@ -129,11 +129,34 @@ def load_runner(path: str | Path, threads: int | None = None):
     raise DetservoError("a model is a checkpoint (.pt) or an exported model (.onnx)", where=path)
 
 
-def to_coco_results(image_id: int, d: RawDetections) -> list[dict]:
+def dataset_class_map(model_names: list[str], dataset_names: list[str]) -> list[int] | None:
+    """Model class id -> dataset class id (-1: a class the dataset does not label), or None
+    when the names agree in order. A model that detects more classes than the dataset labels
+    (a base that also knows generic shapes, scored on RCLL renders) is scored on the
+    dataset's classes alone; every dataset class must be among the model's."""
+    if model_names == dataset_names:
+        return None
+    missing = [n for n in dataset_names if n not in model_names]
+    if missing:
+        raise DetservoError(
+            f"model classes {model_names} lack the dataset's {missing} (dataset classes "
+            f"{dataset_names})"
+        )
+    index = {n: k for k, n in enumerate(dataset_names)}
+    return [index.get(n, -1) for n in model_names]
+
+
+def to_coco_results(
+    image_id: int, d: RawDetections, class_map: list[int] | None = None
+) -> list[dict]:
+    """COCO results of one image's detections; with ``class_map`` (:func:`dataset_class_map`)
+    the class ids are mapped and the detections of unlabelled classes dropped."""
     out = []
     for box, c, s in zip(d.boxes.tolist(), d.class_ids.tolist(), d.scores.tolist(), strict=True):
         x0, y0, x1, y1 = box
-        if x1 > x0 and y1 > y0:
+        if class_map is not None:
+            c = class_map[c]
+        if x1 > x0 and y1 > y0 and c >= 0:
             out.append(
                 {
                     "image_id": image_id,
@@ -145,12 +168,13 @@ def to_coco_results(image_id: int, d: RawDetections) -> list[dict]:
     return out
 
 
-def predict_split(runner, split: Split) -> list[dict]:
-    """The runner's detections on every image of ``split`` (COCO results format)."""
+def predict_split(runner, split: Split, class_map: list[int] | None = None) -> list[dict]:
+    """The runner's detections on every image of ``split`` (COCO results format), class
+    ids mapped by ``class_map`` (:func:`to_coco_results`)."""
     from detservo.progress import track
 
     out: list[dict] = []
     for i in track(range(len(split)), f"{runner.name} on {split.name}"):
         rec = split.images[i]
-        out.extend(to_coco_results(rec["id"], runner.detect(split.read_image(i))))
+        out.extend(to_coco_results(rec["id"], runner.detect(split.read_image(i)), class_map))
     return out

@@ -63,6 +63,11 @@ CARD_FORMAT = "detservo-card/1"
 GRAPHS = ("ssd-raw", "points-raw", "torchvision-full")
 LAYOUTS = {"ssd-raw": "NCHW", "points-raw": "NCHW", "torchvision-full": "CHW"}
 RESIZE = "stretch to width x height, bilinear, half-pixel centres"
+LETTERBOX = (
+    "pad with grey 0.5 at the bottom or right to the aspect of width x height, then "
+    "stretch to width x height, bilinear, half-pixel centres"
+)
+RESIZES = (RESIZE, LETTERBOX)
 REQUIRED = ("format", "onnx", "sha256", "graph", "input", "classes", "postprocess")
 INPUT_FIELDS = (
     "width",
@@ -211,7 +216,7 @@ def validate_robot_fields(card: dict[str, Any], where: str | Path) -> None:
     _choice(inp, "input.layout", "layout", (LAYOUTS[graph],), where, f" for graph {graph}")
     _choice(inp, "input.dtype", "dtype", ("float32",), where)
     _choice(inp, "input.colour", "colour", ("RGB",), where)
-    _choice(inp, "input.resize", "resize", (RESIZE,), where, " (the resize the runtime does)")
+    _choice(inp, "input.resize", "resize", RESIZES, where, " (the resizes the runtime does)")
     _number(inp, "input.scale", "scale", where, low=0.0, low_open=True)
     for key in ("mean", "std"):
         value = inp.get(key, _MISSING)

@@ -29,6 +29,7 @@ import numpy as np
 from detservo.errors import DetservoError
 from detservo.export.card import (
     CARD_FORMAT,
+    LETTERBOX,
     RESIZE,
     card_path,
     onnx_metadata,
@@ -167,6 +168,7 @@ def build_card(
     ``level_points`` (``points-raw``): the graph's points per pyramid level;
     ``box_voting_iou`` (SSD only) turns on box voting in the postprocessing;
     ``score_threshold`` is the robot's default score floor (None: ``ROBOT_SCORE_THRESHOLD``)."""
+    from detservo.training.letterbox import is_letterboxed
     from detservo.training.registry import inference_proposals
 
     spec_classes = ck["spec"]["classes"]
@@ -194,7 +196,7 @@ def build_card(
             "dtype": "float32",
             "colour": "RGB",
             "scale": 1 / 255,
-            "resize": RESIZE,
+            "resize": LETTERBOX if is_letterboxed(model) else RESIZE,
             "mean": [float(v) for v in t.image_mean],
             "std": [float(v) for v in t.image_std],
             "normalisation_in_graph": True,

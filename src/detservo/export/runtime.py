@@ -8,8 +8,13 @@ half-pixel centres (``cv2.resize`` INTER_LINEAR on float32, what torchvision's
 ``interpolate(..., mode="bilinear", align_corners=False)`` computes), then NCHW.
 Mean / std normalisation is inside the graph.
 
+A card whose ``input.resize`` is the letterbox first pads the frame with grey (127.5)
+at its bottom or right to the input's aspect, H1 x W1 (:mod:`detservo.export.letterbox`),
+and resizes that instead.
+
 Postprocessing maps boxes from input pixels back to the frame:
-x0 = x * W0 / W, y0 = y * H0 / H.
+x0 = x * W1 / W, y0 = y * H1 / H, with (H1, W1) = (H0, W0) for the stretch; the
+letterbox's boxes are clipped to the frame.
 """
 
 from __future__ import annotations
@@ -24,7 +29,8 @@ import cv2
 import numpy as np
 
 from detservo.errors import DetservoError
-from detservo.export.card import card_path, check_contract, read_card, validate_card
+from detservo.export.card import LETTERBOX, card_path, check_contract, read_card, validate_card
+from detservo.export.letterbox import GREY, padded_size
 
 
 @dataclass
@@ -247,6 +253,7 @@ class OnnxModel:
         inp = self.card["input"]
         self.width, self.height = int(inp["width"]), int(inp["height"])
         self.scale = float(inp["scale"])
+        self.letterbox = inp["resize"] == LETTERBOX
         self.graph = self.card["graph"]
         post = self.card["postprocess"]
         self.score_threshold = float(
@@ -277,6 +284,11 @@ class OnnxModel:
         if colour == "BGR":
             frame = cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
         x = frame.astype(np.float32)
+        h1, w1 = self._resized_frame(x.shape[0], x.shape[1])
+        if (h1, w1) != x.shape[:2]:
+            canvas = np.full((h1, w1, 3), GREY / self.scale, np.float32)
+            canvas[: x.shape[0], : x.shape[1]] = x
+            x = canvas
         if x.shape[:2] != (self.height, self.width):
             x = cv2.resize(x, (self.width, self.height), interpolation=cv2.INTER_LINEAR)
         # scaled after the resize: the interpolation is linear, so only float rounding
@@ -284,6 +296,11 @@ class OnnxModel:
         x *= np.float32(self.scale)
         x = np.ascontiguousarray(x.transpose(2, 0, 1))
         return x[None] if self.card["input"]["layout"] == "NCHW" else x
+
+    def _resized_frame(self, h0: int, w0: int) -> tuple[int, int]:
+        """The size of the frame the resize takes: padded to the input's aspect for the
+        letterbox, the frame itself for the stretch."""
+        return padded_size(h0, w0, self.height, self.width) if self.letterbox else (h0, w0)
 
     def run_graph(self, x: np.ndarray) -> list[np.ndarray]:
         return self.session.run(None, {self.input.name: x})
@@ -321,8 +338,11 @@ class OnnxModel:
                 scores[: self.max_detections],
             )
         h0, w0 = frame_shape[:2]
-        scale = np.array([w0 / self.width, h0 / self.height] * 2)
-        return RawDetections(boxes.reshape(-1, 4) * scale, labels, scores)
+        h1, w1 = self._resized_frame(h0, w0)
+        boxes = boxes.reshape(-1, 4) * np.array([w1 / self.width, h1 / self.height] * 2)
+        if (h1, w1) != (h0, w0):
+            boxes = np.clip(boxes, 0, [w0, h0, w0, h0])
+        return RawDetections(boxes, labels, scores)
 
     def __call__(self, frame: np.ndarray, colour: str = "RGB") -> RawDetections:
         return self.postprocess(self.run_graph(self.preprocess(frame, colour)), frame.shape)

@@ -38,6 +38,7 @@ def load_torch_model(
         int(ck["input_size"]),
         tuple(scales) if scales is not None else None,
         input_width=recipe.get("input_width"),
+        letterbox=bool(recipe.get("letterbox", False)),
     )
     _load_weights(model, model_state(ck), ck, checkpoint)
     model.eval()

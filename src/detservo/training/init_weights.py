@@ -3,7 +3,10 @@ checkpoints or a plain state dict, or an exported ONNX model with its card.
 
 Weights of other classes than the dataset's give the features and the box regression and a
 new class head (:func:`without_class_head`) when the recipe (``other_classes: new_head``)
-or an explicit ``--train`` asks for one; an SSDlite's backbone goes into an R-CNN or FCOS
+or an explicit ``--train`` asks for one. Where the dataset's classes include every class of
+the weights (a base that learns generic shapes beside the RCLL classes), the class head is
+kept and each known class keeps its own score rows (:func:`class_rows_by_name`). An
+SSDlite's backbone goes into an R-CNN or FCOS
 with an FPN body (:mod:`detservo.training.backbone_transfer`).
 """
 
@@ -39,16 +42,16 @@ def init_weights(
     if str(recipe.weights).lower().endswith(".onnx"):
         return _init_from_onnx(model, recipe, dataset, explicit_train)
     ckpt = load_checkpoint(recipe.weights)
-    new_head = bool(ckpt.get("spec")) and _check_classes(
-        [c["name"] for c in ckpt["spec"]["classes"]],
-        dataset,
-        recipe,
-        explicit_train,
-        recipe.weights,
+    theirs = [c["name"] for c in ckpt["spec"]["classes"]] if ckpt.get("spec") else None
+    new_head = theirs is not None and _check_classes(
+        theirs, dataset, recipe, explicit_train, recipe.weights
     )
     if ckpt.get("format") == FORMAT and ckpt.get("model_name") == recipe.model:
         _check_anchors((ckpt.get("recipe") or {}).get("anchor_scales"), recipe, recipe.weights)
-    copied, kept = _fit_state(model, model_state(ckpt), new_head)
+    state = model_state(ckpt)
+    if new_head and set(theirs) <= set(dataset.class_names):
+        state, new_head = class_rows_by_name(state, model, theirs, dataset.class_names), False
+    copied, kept = _fit_state(model, state, new_head)
     return f"{recipe.weights} ({len(copied)} tensors copied, {len(kept)} re-initialised)"
 
 
@@ -104,6 +107,43 @@ def without_class_head(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor
     return {k: v for k, v in state.items() if not any(part in k for part in CLASS_HEAD_KEYS)}
 
 
+def class_rows_by_name(
+    state: dict[str, torch.Tensor],
+    model: torch.nn.Module,
+    theirs: list[str],
+    ours: list[str],
+) -> dict[str, torch.Tensor]:
+    """``state`` for a model of classes ``ours`` that include all of ``theirs``.
+
+    A class-head output tensor has one row per class (the distribution-edge detector: N
+    rows) or per class and the background (torchvision's FCOS and R-CNNs: N + 1, row 0 the
+    background). Such a tensor becomes ``model``'s shape: row ``ours.index(name)`` takes
+    row ``theirs.index(name)``; a class the weights do not know keeps the model's fresh
+    rows (the prior bias). Class-head tensors of neither form (SSD's rows per anchor and
+    class) are dropped, so they start fresh; the rest is unchanged."""
+    own = model.state_dict()
+    out = {}
+    for key, value in state.items():
+        if not any(part in key for part in CLASS_HEAD_KEYS) or key not in own:
+            out[key] = value
+            continue
+        target = own[key]
+        if target.shape == value.shape and (
+            target.dim() == 0 or target.shape[0] not in (len(ours), len(ours) + 1)
+        ):
+            out[key] = value  # the class branch's trunk: no per-class rows
+            continue
+        offset = value.shape[0] - len(theirs)
+        if offset not in (0, 1) or target.shape[0] - len(ours) != offset:
+            continue
+        rows = target.clone()
+        rows[:offset] = value[:offset]
+        for k, name in enumerate(theirs):
+            rows[offset + ours.index(name)] = value[offset + k]
+        out[key] = rows
+    return out
+
+
 def _check_anchors(theirs: list[float] | None, recipe: TrainRecipe, where) -> None:
     ours = list(recipe.anchor_scales) if recipe.anchor_scales is not None else None
     if theirs != ours:
@@ -152,7 +192,11 @@ def _init_from_onnx(
     split = dataset["train"]
     picks = np.unique(np.linspace(0, len(split) - 1, min(CALIBRATION_IMAGES, len(split))).round())
     report = unfold_onnx(source, where, [split.read_image(int(i)) for i in picks])
-    copied, kept = _fit_state(model, source.state_dict(), new_head)
+    state = source.state_dict()
+    theirs = [c["name"] for c in card["classes"]]
+    if new_head and not backbone_only and set(theirs) <= set(dataset.class_names):
+        state, new_head = class_rows_by_name(state, model, theirs, dataset.class_names), False
+    copied, kept = _fit_state(model, state, new_head)
     what = f"{source_name} backbone" if backbone_only else "tensors"
     return f"{where} ({report.describe()}; {len(copied)} {what} copied, {len(kept)} re-initialised)"
 

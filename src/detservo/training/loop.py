@@ -54,6 +54,7 @@ from detservo.training.data import (
 from detservo.training.ema import WeightAverage
 from detservo.training.freeze import apply_freeze, batchnorm_layers, train_mode
 from detservo.training.init_weights import init_weights
+from detservo.training.input_rule import input_rule_note
 from detservo.training.plots import plot_curves, plot_samples
 from detservo.training.precision import autocast_dtype
 from detservo.training.recipe import TrainRecipe, augment_digest
@@ -286,6 +287,7 @@ class Trainer:
             recipe.anchor_scales,
             input_width=recipe.input_width,
             iou_loss=recipe.iou_loss,
+            letterbox=recipe.letterbox,
         )
         set_inference_limits(
             model, recipe.val_score_threshold, recipe.max_detections, recipe.proposals
@@ -457,6 +459,10 @@ class Trainer:
             len(self.loader) if self.max_steps is None else min(len(self.loader), self.max_steps)
         )
         self._write_config()
+        rule = input_rule_note(recipe, self.dataset["train"])
+        if rule and self.ctx.is_main:
+            self.log.event({"event": "input_rule", "note": rule})
+            sys.stderr.write(f"note: {rule}\n")
         if self.resume_note and self.ctx.is_main:
             self.log.event({"event": "resume", "note": self.resume_note})
             sys.stderr.write(f"note: {self.resume_note}\n")

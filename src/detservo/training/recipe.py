@@ -156,6 +156,7 @@ class TrainRecipe:
     )
     input_size: int = 320  # SSD: the fixed input's height; R-CNN family: the shorter side
     input_width: int | None = None  # SSDlite only: the input's width (None: input_size)
+    letterbox: bool = False  # SSD only: pad frames of another aspect with grey, not stretch
     anchor_scales: tuple[float, float] | None = None  # SSD only: default-box scale range
     iou_loss: Literal["none", "giou", "diou", "ciou"] = (
         "none"  # SSD only: an IoU box loss beside smooth L1
@@ -212,6 +213,11 @@ class TrainRecipe:
                 f"(torchvision detection models: {', '.join(known)})"
             )
         ssdlite = self.model.startswith("ssdlite320")
+        if self.letterbox and not self.model.startswith("ssd"):
+            raise ValueError(
+                f"letterbox applies to SSD models only, not {self.model} (its resize keeps "
+                "the frame's aspect already)"
+            )
         if self.input_width is not None and not ssdlite:
             raise ValueError(f"input_width applies to SSDlite models only, not {self.model}")
         if ssdlite:

@@ -28,6 +28,7 @@ from torchvision.models.detection.transform import GeneralizedRCNNTransform
 from detservo.errors import DetservoError
 from detservo.training import dfl_detector, fcos_mobilenet
 from detservo.training.box_loss import with_iou_loss
+from detservo.training.letterbox import use_letterbox
 
 OWN_BUILDERS = {
     fcos_mobilenet.NAME: fcos_mobilenet.fcos_mobilenet_v3_large_fpn,
@@ -73,11 +74,13 @@ def build_model(
     anchor_scales: tuple[float, float] | None = None,
     input_width: int | None = None,
     iou_loss: str = "none",
+    letterbox: bool = False,
 ) -> torch.nn.Module:
     """A randomly initialised detector for ``num_classes`` dataset classes (+ background).
 
     SSDlite's fixed input is ``input_width`` x ``input_size`` (width x height; None:
-    square). ``iou_loss`` (SSD models only) adds an IoU box loss to smooth L1
+    square); ``letterbox`` (SSD models only) pads a frame of another aspect to it instead of
+    stretching it (:mod:`detservo.training.letterbox`). ``iou_loss`` (SSD models only) adds an IoU box loss to smooth L1
     (:mod:`detservo.training.box_loss`).
 
     ``anchor_scales = (s_min, s_max)`` (SSD models only) replaces the default boxes'
@@ -102,6 +105,10 @@ def build_model(
     width = input_width or input_size
     if name.startswith("ssdlite320") and (input_size, width) != (320, 320):
         _set_fixed_input(model, input_size, width)
+    if letterbox:
+        if not name.startswith("ssd"):
+            raise DetservoError(f"letterbox applies to SSD models only, not {name}")
+        use_letterbox(model)
     if iou_loss != "none":
         with_iou_loss(model, iou_loss)
     if hasattr(model, "rpn"):
