@@ -365,3 +365,29 @@ def test_export_sets_the_robots_score_floor(ssd_checkpoint, exported, tmp_path, 
     r = cli("export", ssd_checkpoint, "--out", tmp_path / "bad.onnx", "--score-threshold", 1.5)
     assert r.code == 1 and "--score-threshold must be in [0.001, 0.999]" in r.err
     assert not (tmp_path / "bad.onnx").exists()
+
+
+def test_a_run_from_an_export_with_a_lineage_appends_its_step(exported, ssd_checkpoint, tmp_path):
+    """The card of a model trained on from an export carries the export's lineage and one
+    step more, naming the weights (and their sha256), the recipe and the dataset."""
+    from detservo.export.onnx_export import export_checkpoint
+    from detservo.training.checkpoint import load_checkpoint, save_checkpoint
+
+    source, _ = exported
+    card_file = source.with_suffix(".json")
+    earlier = json.loads(card_file.read_text())
+    earlier["provenance"]["lineage"] = [{"step": 1, "what": "from random weights"}]
+    card_file.write_text(json.dumps(earlier))
+    ck = load_checkpoint(ssd_checkpoint)
+    ck["recipe"]["weights"] = str(source)
+    path = tmp_path / "weights" / "best.pt"
+    save_checkpoint(path, ck)
+    card = export_checkpoint(path, tmp_path / "next.onnx")
+    lineage = card["provenance"]["lineage"]
+    assert lineage[0] == {"step": 1, "what": "from random weights"}
+    step = lineage[1]
+    assert step["step"] == 2 and step["weights"] == str(source)
+    assert step["weights_sha256"] == earlier["sha256"] and step["checkpoint"] == str(path)
+    assert step["dataset"] == ck["spec"]["name"] and step["recipe"]["weights"] == str(source)
+    # a run from weights without a lineage, or from a checkpoint, gets none
+    assert "lineage" not in export_checkpoint(ssd_checkpoint, tmp_path / "plain.onnx")["provenance"]

@@ -19,6 +19,7 @@ so a failed write (a full disk) leaves no model without its card.
 from __future__ import annotations
 
 import datetime as _dt
+import json
 import os
 import warnings
 from pathlib import Path
@@ -229,8 +230,36 @@ def build_card(
             "dataset": ck["spec"].get("name"),
             "recipe": recipe,
             "exported": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            **inherited_lineage(ck, checkpoint),
         },
     }
+
+
+def inherited_lineage(ck: dict[str, Any], checkpoint) -> dict[str, Any]:
+    """``{"lineage": [...]}`` when the run trained on from an export whose card has a
+    lineage: that lineage and this run as its next step (its weights, recipe, dataset and
+    checkpoint); else nothing. Each step of a model trained in several runs stays in the
+    card of the last."""
+    weights = str((ck.get("recipe") or {}).get("weights") or "")
+    if not weights.lower().endswith(".onnx") or not card_path(weights).is_file():
+        return {}
+    try:
+        earlier = json.loads(card_path(weights).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    lineage = (earlier.get("provenance") or {}).get("lineage")
+    if not isinstance(lineage, list) or not lineage:
+        return {}
+    step = {
+        "step": len(lineage) + 1,
+        "weights": weights,
+        "weights_sha256": earlier.get("sha256"),
+        "recipe": ck.get("recipe"),
+        "dataset": ck["spec"].get("name"),
+        "checkpoint": str(checkpoint),
+        "epoch": ck.get("epoch"),
+    }
+    return {"lineage": [*lineage, step]}
 
 
 def trace_to_onnx(model, graph_kind: str, width: int, height: int, path: Path) -> None:
