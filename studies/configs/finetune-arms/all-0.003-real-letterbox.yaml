@@ -1,0 +1,20 @@
+# finetune.yaml arm: the 320 x 320 input letterboxed (a 608 x 800 portrait frame padded with grey
+# to 800 x 800, then scaled by 0.4), not squashed. docs/TRAINING.md, Fine-tuning real frames
+model: ssdlite320_mobilenet_v3_large
+weights: export/ssdlite-rcll.onnx   # relative to the working folder (the repository root)
+train: all               # head only reached a third of all layers' val mAP@0.5 at equal images
+other_classes: new_head  # a dataset of other classes gets a new class head
+input_size: 320
+letterbox: true
+anchor_scales: [0.03, 0.5]  # the shipped model's anchors (a different range is refused)
+epochs: 30
+batch_size: 16
+optimizer: {name: adamw, lr: 0.003, weight_decay: 1.0e-4}
+schedule: {kind: cosine, warmup_iters: 50, warmup_factor: 0.001, min_lr_factor: 0.01}
+augment: ../../../training/augment-real.yaml   # relative to this file; real frames need no added noise
+patience: 8
+precision: fp32          # on a 2-core CPU fp32 trains faster than bf16 autocast (fast.yaml)
+channels_last: true
+workers: 2
+seed: 0
+val_every: 1
