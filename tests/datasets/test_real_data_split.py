@@ -1,0 +1,59 @@
+"""The real-data study's transfer split: every frame of the test days in test, all others in
+train, each box with its frame."""
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+_STUDY = Path(__file__).resolve().parents[2] / "studies" / "real_data_study.py"
+
+
+def _study():
+    spec = importlib.util.spec_from_file_location("real_data_study", _STUDY)
+    module = sys.modules.setdefault("real_data_study", importlib.util.module_from_spec(spec))
+    spec.loader.exec_module(module)
+    return module
+
+
+def _coco(files, first_id):
+    images = [
+        {"id": first_id + k, "file_name": f, "width": 8, "height": 8} for k, f in enumerate(files)
+    ]
+    anns = [
+        {"id": 100 + i["id"], "image_id": i["id"], "category_id": 0, "bbox": [1, 1, i["id"], 2]}
+        for i in images
+    ]
+    return {"images": images, "annotations": anns, "categories": [{"id": 0, "name": "ball"}]}
+
+
+def test_the_test_days_go_to_test_and_every_other_frame_to_train(tmp_path):
+    pytest.importorskip("torch")  # the study module imports the training stack
+    study = _study()
+    src = tmp_path / "src"
+    (src / "annotations").mkdir(parents=True)
+    (src / "images").mkdir()
+    (src / "dataset.yaml").write_text("name: src\nclasses: [{name: ball}]\n")
+    # ids clash across the source's splits on purpose: the split renumbers them
+    (src / "annotations" / "train.json").write_text(
+        json.dumps(_coco(["d1/r1/a.jpg", "d2/r1/b.jpg"], 1))
+    )
+    (src / "annotations" / "test.json").write_text(
+        json.dumps(_coco(["d1/r2/c.jpg", "d3/r1/d.jpg"], 1))
+    )
+    dst = tmp_path / "days"
+    assert study.days_split(src, dst, ["d2", "d3"]) == (2, 2)
+    for name, want in (
+        ("train", {"d1/r1/a.jpg", "d1/r2/c.jpg"}),
+        ("test", {"d2/r1/b.jpg", "d3/r1/d.jpg"}),
+    ):
+        coco = json.loads((dst / "annotations" / f"{name}.json").read_text())
+        files = {i["id"]: i["file_name"] for i in coco["images"]}
+        assert set(files.values()) == want
+        # each frame keeps its own box (its width was its source id, so a b-frame's box is 2 wide)
+        widths = {files[a["image_id"]]: a["bbox"][2] for a in coco["annotations"]}
+        assert widths == {f: {"a": 1, "b": 2, "c": 1, "d": 2}[Path(f).stem] for f in want}
+    with pytest.raises(SystemExit, match="no such folder"):
+        study.days_split(src, tmp_path / "x", ["d9"])
