@@ -461,7 +461,6 @@ class Trainer:
         self._write_config()
         rule = input_rule_note(recipe, self.dataset["train"])
         if rule and self.ctx.is_main:
-            self.log.event({"event": "input_rule", "note": rule})
             sys.stderr.write(f"note: {rule}\n")
         if self.resume_note and self.ctx.is_main:
             self.log.event({"event": "resume", "note": self.resume_note})
@@ -475,6 +474,7 @@ class Trainer:
                 "precision": str(self.amp_dtype),
                 "world_size": self.ctx.world_size,
                 "train_images": len(self.train_split),
+                "input_rule": rule,
             }
         )
         while self.epoch < recipe.epochs:
