@@ -1,21 +1,12 @@
 """The real-data study's transfer split: every frame of the test days in test, all others in
 train, each box with its frame."""
 
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import pytest
 
-_STUDY = Path(__file__).resolve().parents[2] / "studies" / "real_data_study.py"
-
-
-def _study():
-    spec = importlib.util.spec_from_file_location("real_data_study", _STUDY)
-    module = sys.modules.setdefault("real_data_study", importlib.util.module_from_spec(spec))
-    spec.loader.exec_module(module)
-    return module
+from tests.studies import load_study
 
 
 def _coco(files, first_id):
@@ -31,7 +22,7 @@ def _coco(files, first_id):
 
 def test_the_test_days_go_to_test_and_every_other_frame_to_train(tmp_path):
     pytest.importorskip("torch")  # the study module imports the training stack
-    study = _study()
+    study = load_study("real_data_study")
     src = tmp_path / "src"
     (src / "annotations").mkdir(parents=True)
     (src / "images").mkdir()

@@ -7,10 +7,7 @@ of the tangent construction used by the error study and by the "exact" method).
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -19,12 +16,9 @@ import pytest
 from detservo.errors import DetservoError
 from detservo.geometry.planar import compose
 from detservo.geometry.triangulate import face_alpha, triangulate
+from tests.studies import load_study
 
-# the error study (studies/triangulation_study.py) is a script, not a module of the package
-_STUDY = Path(__file__).resolve().parents[2] / "studies" / "triangulation_study.py"
-_spec = importlib.util.spec_from_file_location("triangulation_study", _STUDY)
-study = sys.modules.setdefault("triangulation_study", importlib.util.module_from_spec(_spec))
-_spec.loader.exec_module(study)
+study = load_study("triangulation_study")
 
 K = np.array([[618.43, 0.0, 312.16], [0.0, 618.43, 235.06], [0.0, 0.0, 1.0]])
 WP_D, WP_H = 0.04, 0.025

@@ -2,7 +2,6 @@
 task-aligned assignment on a hand-built grid, its input and levels, and that it learns."""
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +15,7 @@ from detservo.training.dfl_detector import NAME, REG_MAX, STRIDES, level_points
 from detservo.training.freeze import apply_freeze, parts
 from detservo.training.registry import adapt_state_dict, build_model
 from detservo.training.task_aligned import assign, candidates
+from tests.studies import load_study
 from tests.training.test_backbone_transfer import _random_ssdlite
 
 
@@ -226,20 +226,6 @@ def test_it_learns_a_box_it_is_shown():
     assert float(box_iou(det["boxes"][:1], target["boxes"])[0, 0]) > 0.7
 
 
-# the tiny-box study (studies/tiny_reach.py) is a script, not a module of the package
-_REACH = Path(__file__).resolve().parents[2] / "studies" / "tiny_reach.py"
-
-
-def _reach_study():
-    import importlib.util
-    import sys
-
-    spec = importlib.util.spec_from_file_location("tiny_reach", _REACH)
-    module = sys.modules.setdefault("tiny_reach", importlib.util.module_from_spec(spec))
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_tiny_reach_ceiling_is_the_hull_iou_by_hand():
     """Stride-8 centres lie at 4, 12, 20, ... px. [1, 1, 5, 5] holds (4, 4): it may train
     a point whose distances reach every edge. [5, 5, 7, 7] (2 x 2) holds none; its nearest
@@ -247,7 +233,7 @@ def test_tiny_reach_ceiling_is_the_hull_iou_by_hand():
     IoU* = 4 / 9. [13, 5, 19, 11] (6 x 6) lies between the centres 12 and 20 in x; the
     four around it are all 4 px (Chebyshev) from its centre and the first in row-major
     order, (12, 4), trains it: hull [12, 4, 19, 11], 49 px^2, IoU* = 36 / 49."""
-    study = _reach_study()
+    study = load_study("tiny_reach")
     boxes = np.array([[1, 1, 5, 5], [5, 5, 7, 7], [13, 5, 19, 11]], dtype=np.float64)
     held, ceiling = study.point_reach(boxes, 64, 64)
     assert held.tolist() == [True, False, False]

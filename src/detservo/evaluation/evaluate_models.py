@@ -102,10 +102,7 @@ def evaluate_models(
     seen = set()
     for path in models:
         runner = load_runner(path, threads)
-        try:
-            class_map = dataset_class_map(runner.class_names, names)
-        except DetservoError as exc:
-            raise DetservoError(exc.problem, where=path) from None
+        class_map = dataset_class_map(runner.class_names, names, where=path)
         name = runner.name
         while name in seen:
             name += "'"

@@ -129,7 +129,9 @@ def load_runner(path: str | Path, threads: int | None = None):
     raise DetservoError("a model is a checkpoint (.pt) or an exported model (.onnx)", where=path)
 
 
-def dataset_class_map(model_names: list[str], dataset_names: list[str]) -> list[int] | None:
+def dataset_class_map(
+    model_names: list[str], dataset_names: list[str], where=None
+) -> list[int] | None:
     """Model class id -> dataset class id (-1: a class the dataset does not label), or None
     when the names agree in order. A model that detects more classes than the dataset labels
     (a base that also knows generic shapes, scored on RCLL renders) is scored on the
@@ -140,7 +142,8 @@ def dataset_class_map(model_names: list[str], dataset_names: list[str]) -> list[
     if missing:
         raise DetservoError(
             f"model classes {model_names} lack the dataset's {missing} (dataset classes "
-            f"{dataset_names})"
+            f"{dataset_names})",
+            where=where,
         )
     index = {n: k for k, n in enumerate(dataset_names)}
     return [index.get(n, -1) for n in model_names]

@@ -19,7 +19,6 @@ so a failed write (a full disk) leaves no model without its card.
 from __future__ import annotations
 
 import datetime as _dt
-import json
 import os
 import warnings
 from pathlib import Path
@@ -34,6 +33,7 @@ from detservo.export.card import (
     RESIZE,
     card_path,
     onnx_metadata,
+    read_card,
     sha256_file,
     validate_robot_fields,
     write_card,
@@ -241,11 +241,11 @@ def inherited_lineage(ck: dict[str, Any], checkpoint) -> dict[str, Any]:
     checkpoint); else nothing. Each step of a model trained in several runs stays in the
     card of the last."""
     weights = str((ck.get("recipe") or {}).get("weights") or "")
-    if not weights.lower().endswith(".onnx") or not card_path(weights).is_file():
+    if not weights.lower().endswith(".onnx"):
         return {}
     try:
-        earlier = json.loads(card_path(weights).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        earlier = read_card(card_path(weights))
+    except DetservoError:  # moved or edited since the run: the step is not known
         return {}
     lineage = (earlier.get("provenance") or {}).get("lineage")
     if not isinstance(lineage, list) or not lineage:

@@ -48,20 +48,25 @@ def init_weights(
     )
     if ckpt.get("format") == FORMAT and ckpt.get("model_name") == recipe.model:
         _check_anchors((ckpt.get("recipe") or {}).get("anchor_scales"), recipe, recipe.weights)
-    state = model_state(ckpt)
-    if new_head and set(theirs) <= set(dataset.class_names):
-        state, new_head = class_rows_by_name(state, model, theirs, dataset.class_names), False
-    copied, kept = _fit_state(model, state, new_head)
+    copied, kept = _fit_state(model, model_state(ckpt), new_head, theirs, dataset.class_names)
     return f"{recipe.weights} ({len(copied)} tensors copied, {len(kept)} re-initialised)"
 
 
 def _fit_state(
-    model: torch.nn.Module, state: dict[str, torch.Tensor], new_class_head: bool = False
+    model: torch.nn.Module,
+    state: dict[str, torch.Tensor],
+    new_class_head: bool = False,
+    theirs: list[str] | None = None,
+    ours: list[str] | None = None,
 ) -> tuple[list[str], list[str]]:
     """``adapt_state_dict``, with an SSDlite backbone renamed first when ``model`` is an
-    R-CNN with an FPN body (:mod:`detservo.training.backbone_transfer`), and without the
-    class head when ``new_class_head`` (:func:`without_class_head`)."""
-    if new_class_head:
+    R-CNN with an FPN body (:mod:`detservo.training.backbone_transfer`). With
+    ``new_class_head`` the weights' classes ``theirs`` differ from the model's ``ours``:
+    the class rows move by name when ``ours`` include all of ``theirs``
+    (:func:`class_rows_by_name`), else the class head is dropped (:func:`without_class_head`)."""
+    if new_class_head and theirs is not None and set(theirs) <= set(ours or ()):
+        state = class_rows_by_name(state, model, theirs, ours)
+    elif new_class_head:
         state = without_class_head(state)
     if has_fpn_body(model):
         state = ssdlite_backbone_as_fpn_body(state, model) or state
@@ -171,9 +176,8 @@ def _init_from_onnx(
     backbone_only = source_name != recipe.model
     if backbone_only and not (source_name.startswith("ssdlite") and has_fpn_body(model)):
         raise DetservoError(_model_mismatch(source_name, recipe.model), where=where)
-    new_head = _check_classes(
-        [c["name"] for c in card["classes"]], dataset, recipe, explicit_train, where, "model"
-    )
+    theirs = [c["name"] for c in card["classes"]]
+    new_head = _check_classes(theirs, dataset, recipe, explicit_train, where, "model")
     made_with = (card.get("provenance") or {}).get("recipe")
     if made_with is not None and not backbone_only:
         _check_anchors(made_with.get("anchor_scales"), recipe, where)
@@ -192,11 +196,9 @@ def _init_from_onnx(
     split = dataset["train"]
     picks = np.unique(np.linspace(0, len(split) - 1, min(CALIBRATION_IMAGES, len(split))).round())
     report = unfold_onnx(source, where, [split.read_image(int(i)) for i in picks])
-    state = source.state_dict()
-    theirs = [c["name"] for c in card["classes"]]
-    if new_head and not backbone_only and set(theirs) <= set(dataset.class_names):
-        state, new_head = class_rows_by_name(state, model, theirs, dataset.class_names), False
-    copied, kept = _fit_state(model, state, new_head)
+    copied, kept = _fit_state(
+        model, source.state_dict(), new_head, None if backbone_only else theirs, dataset.class_names
+    )
     what = f"{source_name} backbone" if backbone_only else "tensors"
     return f"{where} ({report.describe()}; {len(copied)} {what} copied, {len(kept)} re-initialised)"
 

@@ -31,10 +31,12 @@ FINEST_STRIDE = {
 """Input pixels per point of each anchor-free model's finest level (P3)."""
 
 
-def resize_scale(recipe, frame_h: int, frame_w: int, input_size: int | None = None) -> float:
-    """k of the module docstring on an h x w frame at input_size (None: the recipe's)."""
+def resize_scale(recipe, frame_h, frame_w, input_size: int | None = None):
+    """k of the module docstring on h x w frames (numbers or arrays) at input_size (None:
+    the recipe's)."""
     size = recipe.input_size if input_size is None else input_size
-    return min(size / min(frame_h, frame_w), (4 * size / 3) / max(frame_h, frame_w))
+    short, long = np.minimum(frame_h, frame_w), np.maximum(frame_h, frame_w)
+    return np.minimum(size / short, (4 * size / 3) / long)
 
 
 def input_rule_note(recipe, split) -> str | None:
@@ -43,20 +45,20 @@ def input_rule_note(recipe, split) -> str | None:
     stride = FINEST_STRIDE.get(recipe.model)
     if stride is None or not len(split):
         return None
-    sides, frames = [], []
+    sides, heights, widths = [], [], []
     for rec in split.images:
         boxes = [a["bbox"] for a in split.annotations_of(rec["id"])]
         if boxes:
             b = np.asarray(boxes, float)
             sides.append(np.sqrt(b[:, 2] * b[:, 3]))
-            frames += [(rec["height"], rec["width"])] * len(b)
+            heights += [rec["height"]] * len(b)
+            widths += [rec["width"]] * len(b)
     if not sides:
         return None
-    side = np.concatenate(sides)
+    side, heights, widths = np.concatenate(sides), np.array(heights), np.array(widths)
 
     def median_at(size: int) -> float:
-        k = np.array([resize_scale(recipe, h, w, size) for h, w in frames])
-        return float(np.median(side * k))
+        return float(np.median(side * resize_scale(recipe, heights, widths, size)))
 
     need = REACH * stride
     median = median_at(recipe.input_size)
