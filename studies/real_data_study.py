@@ -152,23 +152,23 @@ def arm_recipe(recipe_path: Path, base: Path | None, epochs: int):
     )
 
 
-def table(results: dict, sizes: list[str], arms: list[str], names: list[str]) -> str:
+def table(results: dict, names: list[str]) -> str:
+    """Every run in ``results``, by training-set size, arms in the order they first ran."""
+    rows = list(results["runs"].values())
+    arms = list(dict.fromkeys(row["arm"] for row in rows))
+    rows.sort(key=lambda row: (row["images"], arms.index(row["arm"])))
     lines = [
         "| train images | arm | seconds | mAP@0.5 | mAP@0.75 | "
         + " | ".join(f"{n} @0.5 / @0.75" for n in names)
         + " |",
         "|---|---|---:|---:|---:|" + "---:|" * len(names),
     ]
-    for k in sizes:
-        for arm in arms:
-            row = results["runs"].get(f"{arm}-{k}")
-            if row is None:
-                continue
-            per_class = " | ".join(f"{row['ap50'][n]:.3f} / {row['ap75'][n]:.3f}" for n in names)
-            lines.append(
-                f"| {row['images']} | {arm} | {row['seconds']:.0f} | {row['map50']:.3f} | "
-                f"{row['map75']:.3f} | {per_class} |"
-            )
+    for row in rows:
+        per_class = " | ".join(f"{row['ap50'][n]:.3f} / {row['ap75'][n]:.3f}" for n in names)
+        lines.append(
+            f"| {row['images']} | {row['arm']} | {row['seconds']:.0f} | {row['map50']:.3f} | "
+            f"{row['map75']:.3f} | {per_class} |"
+        )
     a = results["args"]
     lines += [
         "",
@@ -248,7 +248,7 @@ def main() -> None:
             results["runs"][key] = row
             print(json.dumps({x: row[x] for x in ("images", "arm", "seconds", "map50", "map75")}))
             results_path.write_text(json.dumps(results, indent=2))
-    md = table(results, args.sizes, list(bases), ds.class_names)
+    md = table(results, ds.class_names)
     (args.out / "results.md").write_text(md)
     print(md)
 

@@ -4,10 +4,10 @@
 #     --weights export/candidates/dfl-general.onnx --out runs/NAME [--epochs N]
 # Frames keep their aspect (portrait stays portrait): the shorter side is scaled to
 # input_size, the longer to at most 4/3 of it, padded to a multiple of 32. The input rule
-# (docs/TRAINING.md, Fine-tuning real frames): pick input_size so that the median box's
-# shorter side is at least two finest strides (16 px); `detservo data stats` prints the
-# median. Features and box regression are kept, a new class head is trained; every layer
-# trains. Chosen on the RoboCup MSL frames (docs/RESULTS.md, Real images).
+# (docs/TRAINING.md, "The general base, and real frames at their aspect"): pick
+# input_size so that the median box's sqrt(w h) after the resize is at least two finest
+# strides (16 px); `detservo train` prints it at the start. Features and box regression
+# are kept, a new class head is trained; every layer trains. Chosen on the RoboCup MSL frames (docs/RESULTS.md, Real images).
 model: dfl_mobilenet_v3_large_pan
 weights: export/candidates/dfl-general.onnx   # relative to the working folder
 train: all

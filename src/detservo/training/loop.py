@@ -55,6 +55,7 @@ from detservo.training.ema import WeightAverage
 from detservo.training.freeze import apply_freeze, batchnorm_layers, train_mode
 from detservo.training.init_weights import init_weights
 from detservo.training.input_rule import input_rule_note
+from detservo.training.multi_scale import MultiScale
 from detservo.training.plots import plot_curves, plot_samples
 from detservo.training.precision import autocast_dtype
 from detservo.training.recipe import TrainRecipe, augment_digest
@@ -257,6 +258,9 @@ class Trainer:
         else:
             self.weights_note = init_weights(self.model, recipe, self.dataset, explicit_train)
         self._place_model()
+        self.multi_scale = None
+        if recipe.multi_scale is not None:
+            self.multi_scale = MultiScale(self.model, *recipe.multi_scale, recipe.seed)
         self.optimizer = _make_optimizer(self.model, recipe)
         self.ema = None
         if recipe.ema is not None:
@@ -592,7 +596,11 @@ class Trainer:
         device = self.ctx.device
         images = [im.to(device) for im in images]
         targets = [{k: v.to(device) for k, v in t.items()} for t in targets]
-        with torch.autocast(device.type, dtype=self.amp_dtype, enabled=self.amp_dtype is not None):
+        scale = self.multi_scale.at(self.step) if self.multi_scale else contextlib.nullcontext()
+        autocast = torch.autocast(
+            device.type, dtype=self.amp_dtype, enabled=self.amp_dtype is not None
+        )
+        with scale, autocast:
             loss = sum(self.net(images, targets).values())
         value = loss.item()
         if not math.isfinite(value):

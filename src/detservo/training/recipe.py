@@ -157,6 +157,9 @@ class TrainRecipe:
     input_size: int = 320  # SSD: the fixed input's height; R-CNN family: the shorter side
     input_width: int | None = None  # SSDlite only: the input's width (None: input_size)
     letterbox: bool = False  # SSD only: pad frames of another aspect with grey, not stretch
+    multi_scale: tuple[int, int] | None = (
+        None  # not SSD: each step's shorter side drawn from low, low + 32, ..., high
+    )
     anchor_scales: tuple[float, float] | None = None  # SSD only: default-box scale range
     iou_loss: Literal["none", "giou", "diou", "ciou"] = (
         "none"  # SSD only: an IoU box loss beside smooth L1
@@ -218,6 +221,8 @@ class TrainRecipe:
                 f"letterbox applies to SSD models only, not {self.model} (its resize keeps "
                 "the frame's aspect already)"
             )
+        if self.multi_scale is not None:
+            self._check_multi_scale()
         if self.input_width is not None and not ssdlite:
             raise ValueError(f"input_width applies to SSDlite models only, not {self.model}")
         if ssdlite:
@@ -235,6 +240,24 @@ class TrainRecipe:
                 raise ValueError(
                     f"anchor_scales must satisfy 0 < min < max <= 1, got {[low, high]}"
                 )
+
+    def _check_multi_scale(self) -> None:
+        """``multi_scale: [low, high]`` (:mod:`detservo.training.multi_scale`): a model that
+        resizes to a shorter side, low <= input_size <= high, high - low a multiple of 32."""
+        from detservo.training.multi_scale import STEP
+
+        if self.model.startswith("ssd"):
+            raise ValueError(
+                f"multi_scale applies to models that resize to a shorter side, not {self.model} "
+                "(its input is fixed)"
+            )
+        low, high = self.multi_scale
+        _in_range("multi_scale low", low, STEP, RANGES["input_size"][1])
+        _in_range("multi_scale high", high, STEP, RANGES["input_size"][1])
+        if not low <= self.input_size <= high:
+            raise ValueError(f"multi_scale {[low, high]} must contain input_size {self.input_size}")
+        if (high - low) % STEP:
+            raise ValueError(f"multi_scale {[low, high]}: high - low must be a multiple of {STEP}")
 
     def replace(self, **changes: Any) -> TrainRecipe:
         """A copy with the given (not None) values; a value out of range is a ConfigError

@@ -1,5 +1,6 @@
 # finetune.yaml arm: the 320 x 320 input letterboxed (a 608 x 800 portrait frame padded with grey
-# to 800 x 800, then scaled by 0.4), not squashed. docs/TRAINING.md, Fine-tuning real frames
+# to 800 x 800, then scaled by 0.4), not squashed.
+# (docs/TRAINING.md, "The general base, and real frames at their aspect")
 model: ssdlite320_mobilenet_v3_large
 weights: export/ssdlite-rcll.onnx   # relative to the working folder (the repository root)
 train: all               # head only reached a third of all layers' val mAP@0.5 at equal images

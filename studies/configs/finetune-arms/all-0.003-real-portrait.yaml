@@ -1,5 +1,6 @@
 # finetune.yaml arm: a portrait input of the frame's aspect, 320 wide and 427 tall (a 608 x 800
-# frame scaled by 0.53 in both axes). docs/TRAINING.md, Fine-tuning real frames
+# frame scaled by 0.53 in both axes).
+# (docs/TRAINING.md, "The general base, and real frames at their aspect")
 model: ssdlite320_mobilenet_v3_large
 weights: export/ssdlite-rcll.onnx   # relative to the working folder (the repository root)
 train: all               # head only reached a third of all layers' val mAP@0.5 at equal images
