@@ -48,3 +48,37 @@ def test_the_test_days_go_to_test_and_every_other_frame_to_train(tmp_path):
         assert widths == {f: {"a": 1, "b": 2, "c": 1, "d": 2}[Path(f).stem] for f in want}
     with pytest.raises(SystemExit, match="no such folder"):
         study.days_split(src, tmp_path / "x", ["d9"])
+
+
+def test_the_table_lists_every_run_held_by_size_then_by_the_order_the_arms_first_ran():
+    pytest.importorskip("torch")
+    study = load_study("real_data_study")
+
+    def run(images, arm, map50):
+        return {
+            "images": images,
+            "arm": arm,
+            "seconds": 1.0,
+            "map50": map50,
+            "map75": 0.0,
+            "ap50": {"ball": map50},
+            "ap75": {"ball": 0.0},
+        }
+
+    # runs of two invocations: 200 first, then 25 with an arm the first did not have
+    held = {
+        "b-200": run(200, "b", 0.2),
+        "random-200": run(200, "random", 0.1),
+        "b-25": run(25, "b", 0.3),
+        "c-25": run(25, "c", 0.4),
+    }
+    results = {
+        "runs": held,
+        "args": {"epochs": 5},
+        "epoch_images": 384,
+        "images_seen": 1920,
+        "batch_size": 16,
+        "test_images": 70,
+    }
+    rows = [line.split(" | ")[:2] for line in study.table(results, ["ball"]).splitlines()[2:6]]
+    assert rows == [["| 25", "b"], ["| 25", "c"], ["| 200", "b"], ["| 200", "random"]]
