@@ -6,8 +6,8 @@ Validation, BatchNorm re-estimation and the export keep the recipe's ``input_siz
 
 s_t depends on (seed, t) alone, so a resumed run draws the sizes the uninterrupted one
 would have drawn. A shorter side s scales a frame by s / min(h, w) for frames up to 4:3,
-so an object of d px at ``input_size`` S is seen at d s / S: over S = 224 ... 352 at
-288, 0.78 d to 1.22 d.
+so an object of d px at ``input_size`` N is seen at d s / N: over 224 ... 352 at N = 288,
+0.78 d to 1.22 d.
 """
 
 from __future__ import annotations
