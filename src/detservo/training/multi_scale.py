@@ -1,7 +1,8 @@
 """Multi-scale training for the models that resize to a shorter side (anchor-free, FCOS,
 R-CNN family): training step t resizes its batch to shorter side s_t, drawn uniformly
 from S = {low, low + 32, ..., high} (recipe ``multi_scale: [low, high]``), with the
-longer-side cap at round(4 s_t / 3), the same proportion as the recipe's input.
+longer-side cap the model's builder sets for a shorter side of s_t
+(:func:`detservo.training.registry.longer_side_cap`, round(4 s_t / 3)).
 Validation, BatchNorm re-estimation and the export keep the recipe's ``input_size``.
 
 s_t depends on (seed, t) alone, so a resumed run draws the sizes the uninterrupted one
@@ -17,6 +18,8 @@ from collections.abc import Iterator
 
 import numpy as np
 import torch
+
+from detservo.training.registry import longer_side_cap
 
 STEP = 32
 """Spacing of the drawn sizes: the coarsest stride, to which inputs are padded anyway."""
@@ -45,7 +48,7 @@ class MultiScale:
         t = self.transform
         kept = (t.min_size, t.max_size)
         s = self.size_at(step)
-        t.min_size, t.max_size = (s,), round(s * 4 / 3)
+        t.min_size, t.max_size = (s,), longer_side_cap(s)
         try:
             yield s
         finally:

@@ -51,6 +51,12 @@ MIN_SSDLITE_INPUT = 64
 (4 at 64 px; from the third map on, every map is 1 x 1 there)."""
 
 
+def longer_side_cap(shorter_side: int) -> int:
+    """The resize's cap on the longer side for a shorter side of ``shorter_side`` px in the
+    models that resize to a shorter side: round(4 s / 3), so 4:3 frames fit whole."""
+    return round(shorter_side * 4 / 3)
+
+
 def _builder_kwargs(name: str, input_size: int, input_width: int | None) -> dict:
     if name.startswith("ssdlite320"):
         for key, value in (("input_size", input_size), ("input_width", input_width)):
@@ -64,7 +70,7 @@ def _builder_kwargs(name: str, input_size: int, input_width: int | None) -> dict
             raise DetservoError(f"{name} has a fixed 300 x 300 input; set input_size: 300")
         return {}
     # R-CNN, RetinaNet, FCOS: resize so the shorter side is input_size (4:3 images fit)
-    return {"min_size": input_size, "max_size": round(input_size * 4 / 3)}
+    return {"min_size": input_size, "max_size": longer_side_cap(input_size)}
 
 
 def build_model(
