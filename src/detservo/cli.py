@@ -1020,10 +1020,20 @@ FaultOption = Annotated[
 ]
 
 
-def _load_profile(profile: str, faults, latency, compensation):
-    """The profile, the --fault settings on top, then --latency / --[no-]latency-compensation."""
+def _simulated_robot(
+    out, model, robot, protocol, profile, oracle, score, latency, faults, compensation
+):
+    """The checks that sim and bench share, before either starts its work: the oracle's
+    options (miss, noise, false_positives, slip), --score, --latency and the output folder
+    against every file it reads. Returns the profile, the --fault settings on top, then
+    --latency / --[no-]latency-compensation."""
     from detservo.sim.profile import load_profile
 
+    _check_oracle(*oracle)
+    _check_range("--score", score, 0, 1)
+    _check_range("--latency", latency, 0)
+    inputs = [_file_named(model), _file_named(robot), _file_named(protocol), _file_named(profile)]
+    _check_out(out, inputs=inputs, replaces=False)
     return load_profile(profile, faults or ()).with_latency(latency, compensation)
 
 
@@ -1062,24 +1072,21 @@ def sim_cmd(
 
     Example: `detservo sim --model oracle --task pick:C-BS:output --start 3 --out runs/sim --video`
     """
-    _check_oracle(miss, noise, false_positives, slip)
-    _check_range("--score", score, 0, 1)
-    _check_range("--latency", latency, 0)
-    _check_out(
+    prof = _simulated_robot(
         out,
-        inputs=[
-            _file_named(model),
-            _file_named(robot),
-            _file_named(protocol),
-            _file_named(profile),
-        ],
-        replaces=False,
+        model,
+        robot,
+        protocol,
+        profile,
+        (miss, noise, false_positives, slip),
+        score,
+        latency,
+        fault,
+        latency_compensation,
     )
     import json
 
     from detservo.sim.attempt import run_sim
-
-    prof = _load_profile(profile, fault, latency, latency_compensation)
 
     res, paths = run_sim(
         model,
@@ -1155,25 +1162,22 @@ def bench_cmd(
     """
     _check_range("--attempts", attempts, 1)
     _check_range("--workers", workers, 1)
-    _check_oracle(miss, noise, false_positives, slip)
-    _check_range("--score", score, 0, 1)
-    _check_range("--latency", latency, 0)
-    _check_out(
+    prof = _simulated_robot(
         out,
-        inputs=[
-            _file_named(model),
-            _file_named(robot),
-            _file_named(protocol),
-            _file_named(profile),
-        ],
-        replaces=False,
+        model,
+        robot,
+        protocol,
+        profile,
+        (miss, noise, false_positives, slip),
+        score,
+        latency,
+        fault,
+        latency_compensation,
     )
     import json
 
     from detservo.progress import make_progress
     from detservo.sim import bench as bm
-
-    prof = _load_profile(profile, fault, latency, latency_compensation)
 
     methods = {"both": bm.METHODS, "vs": ("vs",), "open-loop": ("open-loop",)}.get(method)
     if methods is None:
