@@ -1,0 +1,18 @@
+# fcos-real.yaml arm: the shorter side at 480 instead of 320 (the accurate tier's own scale, a median ball at 14 px instead of 9.4)
+model: fcos_mobilenet_v3_large_fpn
+weights: export/fcos-rcll.onnx
+train: all
+other_classes: new_head
+input_size: 480
+ema: null
+epochs: 30
+batch_size: 16
+optimizer: {name: adamw, lr: 0.001, weight_decay: 1.0e-4}
+schedule: {kind: cosine, warmup_iters: 50, warmup_factor: 0.001, min_lr_factor: 0.01}
+augment: ../../../training/augment-real.yaml
+patience: 8
+precision: fp32
+channels_last: true
+workers: 2
+seed: 0
+val_every: 1
