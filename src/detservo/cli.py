@@ -1020,13 +1020,13 @@ FaultOption = Annotated[
 ]
 
 
-def _simulated_robot(
+def _checked_sim_profile(
     out, model, robot, protocol, profile, oracle, score, latency, faults, compensation
 ):
-    """The checks that sim and bench share, before either starts its work: the oracle's
-    options (miss, noise, false_positives, slip), --score, --latency and the output folder
-    against every file it reads. Returns the profile, the --fault settings on top, then
-    --latency / --[no-]latency-compensation."""
+    """The profile sim and bench run under (--fault settings on top, then --latency /
+    --[no-]latency-compensation), after the checks both make before their work: the
+    oracle's options (miss, noise, false_positives, slip), --score, --latency and the
+    output folder against every file it reads."""
     from detservo.sim.profile import load_profile
 
     _check_oracle(*oracle)
@@ -1072,7 +1072,7 @@ def sim_cmd(
 
     Example: `detservo sim --model oracle --task pick:C-BS:output --start 3 --out runs/sim --video`
     """
-    prof = _simulated_robot(
+    prof = _checked_sim_profile(
         out,
         model,
         robot,
@@ -1162,7 +1162,7 @@ def bench_cmd(
     """
     _check_range("--attempts", attempts, 1)
     _check_range("--workers", workers, 1)
-    prof = _simulated_robot(
+    prof = _checked_sim_profile(
         out,
         model,
         robot,
