@@ -1,4 +1,4 @@
-# fcos-real.yaml arm: the shorter side at 480 instead of 320 (the accurate tier's own scale, a median ball at 14 px instead of 9.4)
+# finetune-fcos.yaml (training/) with the shorter side at 480 instead of 320 (the accurate tier's own scale, a median ball at 14 px instead of 9.4)
 model: fcos_mobilenet_v3_large_fpn
 weights: export/fcos-rcll.onnx
 train: all
