@@ -5,9 +5,9 @@ each smaller sample inside the larger ones) every arm gets the same budget of im
 
 - one arm per ``--base NAME=MODEL`` (an export): the fine-tuning recipe (``--recipe``,
   ``training/finetune.yaml`` for the shipped SSDlite, ``training/finetune-dfl.yaml`` for
-  the distribution-edge design, ``training/finetune-fcos.yaml`` for FCOS
-  from ``export/fcos-rcll.onnx``) from that model: its features and box regression kept,
-  a new class head;
+  the distribution-edge design, ``training/finetune-fcos.yaml`` for FCOS from
+  ``export/fcos-rcll.onnx``) from that model: its features and box regression kept, a new
+  class head;
 - ``random``: the same recipe from random weights (``weights: none``) at the from-scratch
   rate of ``training/fast.yaml``.
 
