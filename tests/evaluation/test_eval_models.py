@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from detservo.datasets.canonical import load
+from detservo.export.card import card_path, read_card
 
 
 def test_eval_checkpoint_and_onnx_side_by_side(exported, ssd_checkpoint, toy_ds, tmp_path, cli):
@@ -52,6 +53,13 @@ def test_eval_checkpoint_and_onnx_side_by_side(exported, ssd_checkpoint, toy_ds,
     # (checkpoint vs ONNX detections are compared in tests/export, tie-aware: this untrained
     # model's many equal scores make its AP, a function of NMS's choices among ties, fragile)
     assert models[0]["kind"] == "checkpoint" and models[1]["kind"] == "onnx"
+    # the ONNX model is scored at its card's floor as well; the checkpoint has no card
+    card_floor = read_card(card_path(models[1]["path"]))["postprocess"]["score_threshold"]
+    for t in ("0.5", "0.75"):
+        assert models[0]["darknet"][t]["operating_point"] is None
+        point = models[1]["darknet"][t]["operating_point"]
+        assert point["score"] == card_floor == 0.25  # the export's default floor
+        assert point["f1"] == pytest.approx(models[1]["darknet"][t]["f1"])  # the 0.25 row
     files = {p.name for p in out.iterdir()}
     assert {"metrics.json", "report.md"} <= files
     assert sum(f.startswith("predictions-") for f in files) == 2
@@ -66,6 +74,7 @@ def test_eval_checkpoint_and_onnx_side_by_side(exported, ssd_checkpoint, toy_ds,
         "| metric |" in report
         and "darknet mAP @0.5" in report
         and "Why the conventions differ" in report
+        and f"at s = {card_floor:.3f}" in report
     )
     preds = json.loads((out / next(f for f in files if f.startswith("predictions-"))).read_text())
     assert preds and {"image_id", "category_id", "bbox", "score"} == set(preds[0])
@@ -102,7 +111,12 @@ def test_eval_predictions_file_writes_report(exported, toy_ds, tmp_path, cli):
     assert r2.code == 0, r2.err
     a = json.loads((tmp_path / "a" / "metrics.json").read_text())["models"][0]
     b = json.loads(r2.out)["models"][0]
-    assert a["darknet"] == b["darknet"] and a["coco"] == b["coco"]
+    assert a["coco"] == b["coco"]
+    for t in ("0.5", "0.75"):
+        # a predictions file has no card, so no operating point; all else is the same
+        assert a["darknet"][t].pop("operating_point")["score"] == 0.25
+        assert b["darknet"][t].pop("operating_point") is None
+    assert a["darknet"] == b["darknet"]
     assert (tmp_path / "b" / "report.md").exists()
 
 

@@ -62,6 +62,19 @@ def test_hand_computed_darknet_case():
     # keeping all five (score >= 0.2: P 3/5, R 1) beats every higher threshold
     assert dk["best_f1"]["score"] == pytest.approx(0.2)
     assert dk["best_f1"]["f1"] == pytest.approx(0.75)
+    assert dk["operating_point"] is None  # no card, no robot floor
+    # at a card's floor of 0.5: 0.9 TP, 0.8 FP, 0.7 TP -> TP 2, FP 1, FN 1
+    at = evaluate(split, preds, ["c0", "c1"], operating_score=0.5)["darknet"]["0.5"]
+    assert at["operating_point"] == pytest.approx(
+        {"score": 0.5, "precision": 2 / 3, "recall": 2 / 3, "f1": 2 / 3}
+    )
+    # at IoU 0.75 the 0.7 detection (IoU 0.9) still matches; at 0.95 it would not
+    at75 = evaluate(split, preds, ["c0", "c1"], operating_score=0.5)["darknet"]["0.75"]
+    assert at75["operating_point"]["f1"] == pytest.approx(2 / 3)
+    # the floor is strict, as darknet's 0.25: a floor at a detection's score drops it
+    strict = evaluate(split, preds, ["c0", "c1"], operating_score=0.7)["darknet"]["0.5"]
+    assert strict["operating_point"]["precision"] == pytest.approx(1 / 2)
+    assert strict["operating_point"]["recall"] == pytest.approx(1 / 3)
 
 
 def test_strict_threshold_and_no_fallback_differ_from_coco():

@@ -25,9 +25,15 @@ def safe_name(name: str) -> str:
 
 
 def score_model(
-    split: Split, predictions: list[dict], names: list[str], conventions: bool
+    split: Split,
+    predictions: list[dict],
+    names: list[str],
+    conventions: bool,
+    operating_score: float | None = None,
 ) -> dict[str, Any]:
-    return evaluate(split, predictions, names, conventions=conventions)
+    return evaluate(
+        split, predictions, names, conventions=conventions, operating_score=operating_score
+    )
 
 
 def pr_curves(split: Split, predictions: list[dict], names: list[str], iou: float = 0.5):
@@ -108,7 +114,7 @@ def evaluate_models(
             name += "'"
         seen.add(name)
         preds = predict_split(runner, split, class_map)
-        metrics = score_model(split, preds, names, conventions)
+        metrics = score_model(split, preds, names, conventions, runner.operating_score)
         speed = None
         if measure_speed and len(split):
             speed = measure_ips(runner, split.read_image(0), repeats=repeats)
@@ -139,7 +145,7 @@ def card_eval_figures(m: dict[str, Any], data: Path, split_name: str) -> dict[st
         "dataset": str(data),
         "split": split_name,
         "darknet": {
-            t: {k: dk[t][k] for k in ("ap", "map", "precision", "recall", "f1")}
+            t: {k: dk[t][k] for k in ("ap", "map", "precision", "recall", "f1", "operating_point")}
             for t in ("0.5", "0.75")
         },
         "coco": {t: co[t]["map"] for t in ("0.5", "0.75", "0.5:0.95")},

@@ -6,7 +6,10 @@ per IoU threshold t in {0.5, 0.75}, AP per class with the darknet match rule
 (IoU > t, no fall-back, score > 0.005) and all-point interpolation; mAP over all
 classes (a class without ground truth counts 0); precision, recall, F1 and average
 IoU of the detections with score > 0.25, micro-averaged (TP, FP summed over
-classes, FN = ground truths - TP, avg IoU = sum of TP IoUs / (TP + FP)).
+classes, FN = ground truths - TP, avg IoU = sum of TP IoUs / (TP + FP)); the same
+P, R and F1 at the model's operating score (``operating_point``: an export card's
+``score_threshold``, the robot's floor; null for a model without one); and the score
+that maximises F1 (``best_f1``).
 
 ``coco`` block: pycocotools' COCOeval (IoU >= t, fall-back to the best unmatched
 ground truth, 100 detections per image, 101-point interpolation, crowd regions
@@ -117,7 +120,9 @@ def best_f1_threshold(matches: list[ClassMatches]) -> tuple[float | None, dict[s
     return best
 
 
-def darknet_block(gt, dets, names: list[str]) -> dict[str, Any]:
+def darknet_block(
+    gt, dets, names: list[str], operating_score: float | None = None
+) -> dict[str, Any]:
     out = {}
     for t in THRESHOLDS:
         matches = _match_all(gt, dets, t, DARKNET)
@@ -132,8 +137,17 @@ def darknet_block(gt, dets, names: list[str]) -> dict[str, Any]:
             **{k: prf[k] for k in ("precision", "recall", "f1", "avg_iou")},
             "counts": {k: prf[k] for k in ("tp", "fp", "fn")},
             "best_f1": {"score": best_s, **{k: best[k] for k in ("precision", "recall", "f1")}},
+            "operating_point": _operating_point(matches, operating_score),
         }
     return out
+
+
+def _operating_point(matches: list[ClassMatches], score: float | None) -> dict | None:
+    """P, R, F1 of the detections with score > ``score`` (the robot's floor), or None."""
+    if score is None:
+        return None
+    prf = micro_prf(matches, score)
+    return {"score": float(score), **{k: prf[k] for k in ("precision", "recall", "f1")}}
 
 
 def conventions_block(gt, dets, names: list[str]) -> dict[str, Any]:
@@ -221,13 +235,18 @@ def _by_size(gt, precision: np.ndarray, iou_thr: np.ndarray) -> dict[str, Any]:
 
 
 def evaluate(
-    split: Split, predictions: Sequence[dict], names: list[str], conventions: bool = False
+    split: Split,
+    predictions: Sequence[dict],
+    names: list[str],
+    conventions: bool = False,
+    operating_score: float | None = None,
 ) -> dict[str, Any]:
     """The ``darknet`` and ``coco`` blocks of the eval JSON (and ``conventions`` if asked),
-    and the count of ``degenerate_boxes``."""
+    and the count of ``degenerate_boxes``; ``operating_score`` is the score floor the model
+    runs at on the robot (its card's), for ``darknet[t]["operating_point"]``."""
     gt, dets = group_by_class(split, predictions, len(names))
     result = {
-        "darknet": darknet_block(gt, dets, names),
+        "darknet": darknet_block(gt, dets, names, operating_score),
         "coco": coco_block(split, predictions, names),
         "degenerate_boxes": count_degenerate(predictions),
     }

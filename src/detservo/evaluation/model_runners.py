@@ -44,6 +44,7 @@ class CheckpointRunner:
         self.model, ck = load_torch_model(path, score_threshold=EVAL_SCORE_FLOOR)
         self.class_names = class_names(ck)
         self.model_name = ck["model_name"]
+        self.operating_score = None  # a checkpoint has no card, so no robot floor
 
     def set_score_threshold(self, score: float) -> None:
         from detservo.training.registry import set_inference_limits
@@ -101,6 +102,7 @@ class OnnxRunner:
         self.class_names = self.model.class_names
         self.threads = self.model.threads
         self.model_name = self.model.card.get("model_name", "?")
+        self.operating_score = float(self.model.card["postprocess"]["score_threshold"])
 
     def set_score_threshold(self, score: float) -> None:
         self.model.score_threshold = score

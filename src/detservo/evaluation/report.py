@@ -32,6 +32,12 @@ def table_rows(models: list[dict[str, Any]], names: list[str]) -> list[tuple[str
         )
         rows.append(
             (
+                f"darknet F1 @{t} at the card's score (score > s)",
+                [operating_cell(m["darknet"][t].get("operating_point")) for m in models],
+            )
+        )
+        rows.append(
+            (
                 f"darknet best F1 @{t} (score >= s)",
                 [
                     "-"
@@ -73,6 +79,16 @@ def table_rows(models: list[dict[str, Any]], names: list[str]) -> list[tuple[str
     rows.append(("inferences/s (model alone)", [fmt(m.get("model_ips"), 1) for m in models]))
     rows.append(("threads", [str(m.get("threads")) for m in models]))
     return rows
+
+
+def operating_cell(point: dict[str, Any] | None) -> str:
+    """'F1 (P p, R r) at s = score' at the card's score floor, '-' for a model without a card."""
+    if point is None:
+        return "-"
+    return (
+        f"{point['f1']:.3f} (P {point['precision']:.3f}, R {point['recall']:.3f}) "
+        f"at s = {point['score']:.3f}"
+    )
 
 
 def size_cell(row: dict[str, Any] | None) -> str:
