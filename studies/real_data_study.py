@@ -191,6 +191,9 @@ def main() -> None:
         help="an arm fine-tuned from MODEL (repeatable; default base=export/ssdlite-rcll.onnx)",
     )
     ap.add_argument("--no-random", action="store_true", help="leave out the random-weights arm")
+    ap.add_argument(
+        "--no-base", action="store_true", help="leave out the base arms: random weights only"
+    )
     ap.add_argument("--test-days", nargs="+", help="the transfer split (module docstring)")
     ap.add_argument("--out", type=Path, default=Path("runs/real-data"))
     ap.add_argument("--sizes", nargs="+", default=["25", "50", "100", "200", "all"])
@@ -198,8 +201,11 @@ def main() -> None:
     ap.add_argument("--epoch-images", type=int, default=320, help="images listed per epoch")
     ap.add_argument("--seed", type=int, default=0, help="seed of the training-image draw")
     args = ap.parse_args()
+    if args.no_base and (args.no_random or args.base):
+        raise SystemExit("--no-base runs random weights only: not with --no-random or --base")
     bases: dict[str, Path | None] = {}
-    for item in args.base or [f"base={ROOT / 'export' / 'ssdlite-rcll.onnx'}"]:
+    default_base = [] if args.no_base else [f"base={ROOT / 'export' / 'ssdlite-rcll.onnx'}"]
+    for item in args.base or default_base:
         name, sep, model = item.partition("=")
         if not sep or not name or name == "random":
             raise SystemExit(f"--base {item!r}: give NAME=MODEL (NAME not 'random')")
@@ -242,6 +248,7 @@ def main() -> None:
             row = {
                 "images": k,
                 "arm": arm,
+                "images_seen": args.epoch_images // batch * batch * args.epochs,
                 "seconds": round(seconds, 1),
                 "recipe": to_dict(recipe),
                 **score(run / "weights" / "last.pt", ds),
