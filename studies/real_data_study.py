@@ -180,6 +180,23 @@ def table(results: dict, names: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def arms(base_items: list[str] | None, no_random: bool, no_base: bool) -> dict[str, Path | None]:
+    """Arm name -> the export it starts from (None: random weights), in the order they run:
+    each ``NAME=MODEL`` (default ``base``: the shipped SSDlite), then ``random``."""
+    if no_base and (no_random or base_items):
+        raise SystemExit("--no-base runs random weights only: not with --no-random or --base")
+    bases: dict[str, Path | None] = {}
+    default = [] if no_base else [f"base={ROOT / 'export' / 'ssdlite-rcll.onnx'}"]
+    for item in base_items or default:
+        name, sep, model = item.partition("=")
+        if not sep or not name or name == "random":
+            raise SystemExit(f"--base {item!r}: give NAME=MODEL (NAME not 'random')")
+        bases[name] = Path(model)
+    if not no_random:
+        bases["random"] = None
+    return bases
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, required=True, help="a dataset split by folder")
@@ -201,17 +218,7 @@ def main() -> None:
     ap.add_argument("--epoch-images", type=int, default=320, help="images listed per epoch")
     ap.add_argument("--seed", type=int, default=0, help="seed of the training-image draw")
     args = ap.parse_args()
-    if args.no_base and (args.no_random or args.base):
-        raise SystemExit("--no-base runs random weights only: not with --no-random or --base")
-    bases: dict[str, Path | None] = {}
-    default_base = [] if args.no_base else [f"base={ROOT / 'export' / 'ssdlite-rcll.onnx'}"]
-    for item in args.base or default_base:
-        name, sep, model = item.partition("=")
-        if not sep or not name or name == "random":
-            raise SystemExit(f"--base {item!r}: give NAME=MODEL (NAME not 'random')")
-        bases[name] = Path(model)
-    if not args.no_random:
-        bases["random"] = None
+    bases = arms(args.base, args.no_random, args.no_base)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.test_days:
         src = args.data

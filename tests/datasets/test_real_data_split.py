@@ -82,3 +82,20 @@ def test_the_table_lists_every_run_held_by_size_then_by_the_order_the_arms_first
     }
     rows = [line.split(" | ")[:2] for line in study.table(results, ["ball"]).splitlines()[2:6]]
     assert rows == [["| 25", "b"], ["| 25", "c"], ["| 200", "b"], ["| 200", "random"]]
+
+
+def test_the_arms_run_bases_first_then_random_weights_and_no_base_leaves_only_random():
+    pytest.importorskip("torch")
+    study = load_study("real_data_study")
+    assert study.arms(["a=x.onnx", "b=y.onnx"], False, False) == {
+        "a": Path("x.onnx"),
+        "b": Path("y.onnx"),
+        "random": None,
+    }
+    assert study.arms(None, False, True) == {"random": None}
+    assert list(study.arms(None, True, False)) == ["base"]  # the shipped SSDlite
+    for bad in ((["a=x.onnx"], False, True), (None, True, True)):
+        with pytest.raises(SystemExit, match="--no-base"):
+            study.arms(*bad)
+    with pytest.raises(SystemExit, match="NAME=MODEL"):
+        study.arms(["random=x.onnx"], False, False)
