@@ -1,9 +1,9 @@
-# finetune-fcos.yaml (training/) with the shorter side at 480 instead of 320 (the accurate tier's own scale, a median ball at 14 px instead of 9.4)
+# finetune-fcos.yaml (training/) with the shorter side at 320 instead of 480 (320 x 421 on 608 x 800): the study's FCOS arm
 model: fcos_mobilenet_v3_large_fpn
 weights: export/fcos-rcll.onnx
 train: all
 other_classes: new_head
-input_size: 480
+input_size: 320
 ema: null
 epochs: 30
 batch_size: 16
