@@ -230,10 +230,11 @@ def main() -> None:
     results_path = args.out / "results.json"
     results = json.loads(results_path.read_text()) if results_path.exists() else {"runs": {}}
     batch = load_recipe(args.recipe).batch_size
+    images_seen = args.epoch_images // batch * batch * args.epochs
     results.update(
         args={k: str(v) for k, v in vars(args).items()},
         epoch_images=args.epoch_images,
-        images_seen=args.epoch_images // batch * batch * args.epochs,
+        images_seen=images_seen,
         batch_size=batch,
         test_images=len(ds["test"]),
     )
@@ -255,7 +256,7 @@ def main() -> None:
             row = {
                 "images": k,
                 "arm": arm,
-                "images_seen": args.epoch_images // batch * batch * args.epochs,
+                "images_seen": images_seen,
                 "seconds": round(seconds, 1),
                 "recipe": to_dict(recipe),
                 **score(run / "weights" / "last.pt", ds),

@@ -1,5 +1,5 @@
 # Fine-tune the accurate tier's design (FCOS, export/fcos-rcll.onnx) on a team's own real
-# frames, for the best boxes at about a third of the fast design's frame rate:
+# frames, for the best boxes at about a quarter of the fast design's frame rate:
 #   detservo train --data DIR --recipe training/finetune-fcos.yaml --out runs/NAME
 # Frames keep their aspect as in finetune-dfl.yaml (shorter side input_size, longer at
 # most 4/3 of it, padded to a multiple of 32): 480 x 631 on 608 x 800, the accurate tier's

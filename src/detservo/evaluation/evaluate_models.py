@@ -24,18 +24,6 @@ def safe_name(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", name)
 
 
-def score_model(
-    split: Split,
-    predictions: list[dict],
-    names: list[str],
-    conventions: bool,
-    operating_score: float | None = None,
-) -> dict[str, Any]:
-    return evaluate(
-        split, predictions, names, conventions=conventions, operating_score=operating_score
-    )
-
-
 def pr_curves(split: Split, predictions: list[dict], names: list[str], iou: float = 0.5):
     gt, dets = group_by_class(split, predictions, len(names))
     curves = {}
@@ -114,7 +102,7 @@ def evaluate_models(
             name += "'"
         seen.add(name)
         preds = predict_split(runner, split, class_map)
-        metrics = score_model(split, preds, names, conventions, runner.operating_score)
+        metrics = evaluate(split, preds, names, conventions, runner.operating_score)
         speed = None
         if measure_speed and len(split):
             speed = measure_ips(runner, split.read_image(0), repeats=repeats)
@@ -186,7 +174,7 @@ def evaluate_predictions_file(
     split = _split(ds, split_name, data)
     names = ds.class_names
     preds = load_predictions(predictions, split, len(names))
-    metrics = score_model(split, preds, names, conventions)
+    metrics = evaluate(split, preds, names, conventions)
     entry = {
         "predictions": preds,
         "metrics": {
